@@ -1,0 +1,1 @@
+"""The interfaces: command line, viewer, REST API, IK preview."""

@@ -1,0 +1,53 @@
+"""``lgrasp6d``: one subcommand per job. Each lives in ``app/commands/<name>.py`` and is imported only when run."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from model.errors import LGrasp6DError
+
+# name -> one-line help; the module app.commands.<name> provides add_arguments(parser) and run(args) -> int
+COMMANDS: dict[str, str] = {
+    "info": "summarise a Grasp-Anything-6D dataset and list its problems",
+    "synth": "generate synthetic cluttered scenes with analytic grasps",
+}
+
+
+def _module(name: str):
+    return importlib.import_module(f"app.commands.{name}")
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full parser; with ``only``, just that subcommand's arguments are loaded."""
+    parser = argparse.ArgumentParser(prog="lgrasp6d", description="LGrasp6D Studio: language-driven 6-DoF grasp detection.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, help_text in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if only is None or only == name:
+            _module(name).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: exit 0 on success, 2 on a user error (bad path, bad argument, bad file)."""
+    argv = sys.argv[1:] if argv is None else argv
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(command if command in COMMANDS else None)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(_module(args.command).run(args) or 0)
+    except LGrasp6DError as exc:
+        print(f"lgrasp6d {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"lgrasp6d {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

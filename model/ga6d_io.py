@@ -1,0 +1,483 @@
+"""Grasp-Anything-6D on disk: lazy reading (folders or zips), validation, atomic writing.
+
+A dataset root holds up to four kinds of file, each either in a folder or in ``<kind>.zip``
+(members under ``<kind>/``):
+
+- ``pc/{scene}.npy``          float64 (N, 6): xyz (camera frame, metres) + rgb in [0, 1]
+- ``pc_mask/{scene}_{i}.npy`` uint8 (N,): 1 where the point belongs to object i
+- ``grasp/{scene}_{i}``       pickle of (Rts (M, 4, 4) float64, ws (M,) float64)
+- ``grasp_prompt/{scene}.pkl`` pickle of list[str], prompt i names object i
+
+A scene is any id that appears in any kind; partial scenes are scenes. Opening a dataset reads
+file names only; each file is read, size-capped and validated when asked for.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Iterator, NamedTuple
+
+import numpy as np
+
+from model import safe_pickle
+from model.errors import DatasetError, LGrasp6DError
+from model.grasp import MAX_WIDTH
+from model.npy import dumps_npy, loads_npy
+
+KINDS = ("pc", "pc_mask", "grasp", "grasp_prompt")
+MAX_FILE_BYTES = 256 * 1024 * 1024  # no single dataset file is near this; anything larger is refused
+MAX_ZIP_RATIO = 200  # a member that inflates more than this is treated as a zip bomb
+ORTHO_TOL = 1e-4
+
+_NAME = {
+    "pc": re.compile(r"^(?P<scene>.+)\.npy$"),
+    "pc_mask": re.compile(r"^(?P<scene>.+)_(?P<obj>\d+)\.npy$"),
+    "grasp": re.compile(r"^(?P<scene>.+)_(?P<obj>\d+)$"),
+    "grasp_prompt": re.compile(r"^(?P<scene>.+)\.pkl$"),
+}
+
+
+class Grasps(NamedTuple):
+    """Grasps of one object: poses ``(M, 4, 4)`` in the camera frame and opening widths ``(M,)`` in metres."""
+
+    poses: np.ndarray
+    widths: np.ndarray
+
+
+@dataclass
+class Scene:
+    """One scene, possibly partial: any field may be missing."""
+
+    id: str
+    points: np.ndarray | None = None
+    masks: dict[int, np.ndarray] = field(default_factory=dict)
+    grasps: dict[int, Grasps] = field(default_factory=dict)
+    prompts: list[str] | None = None
+
+    def objects(self) -> list[int]:
+        """Object indices named by any of masks, grasps or prompts."""
+        ids = set(self.masks) | set(self.grasps) | set(range(len(self.prompts or [])))
+        return sorted(ids)
+
+    @property
+    def complete(self) -> bool:
+        """Point cloud, prompts, and a mask and grasps for every prompted object."""
+        if self.points is None or not self.prompts:
+            return False
+        return all(i in self.masks and i in self.grasps for i in range(len(self.prompts)))
+
+
+@dataclass
+class SceneFiles:
+    """Names (within their kind) of the files that make up one scene."""
+
+    pc: str | None = None
+    masks: dict[int, str] = field(default_factory=dict)
+    grasps: dict[int, str] = field(default_factory=dict)
+    prompts: str | None = None
+
+
+class Problem(NamedTuple):
+    """A file that could not be used, and why."""
+
+    file: str
+    reason: str
+
+
+# ----------------------------------------------------------------------------- sources
+
+
+class _FolderSource:
+    """Files of one kind in a folder; refuses links that lead outside the dataset root."""
+
+    def __init__(self, folder: Path, root: Path) -> None:
+        self.folder = folder
+        self.root = root.resolve()
+
+    def label(self, name: str) -> str:
+        return str(self.folder / name)
+
+    def names(self) -> list[str]:
+        with os.scandir(self.folder) as it:
+            return [e.name for e in it if not e.name.startswith(".")]
+
+    def read(self, name: str) -> bytes:
+        path = self.folder / name
+        label = str(path)
+        try:
+            real = path.resolve(strict=True)
+        except (OSError, RuntimeError) as exc:
+            raise DatasetError(label, f"cannot open ({exc.__class__.__name__})") from None
+        if not real.is_relative_to(self.root):
+            raise DatasetError(label, "refused: link points outside the dataset root")
+        if not real.is_file():
+            raise DatasetError(label, "not a regular file")
+        size = real.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise DatasetError(label, f"refused: {size} bytes is larger than any dataset file")
+        try:
+            return real.read_bytes()
+        except OSError as exc:
+            raise DatasetError(label, f"cannot read ({exc.strerror or exc})") from None
+
+
+class _ZipSource:
+    """Files of one kind inside ``<kind>.zip``, members under ``<kind>/``; traversal and bombs refused."""
+
+    def __init__(self, path: Path, kind: str) -> None:
+        self.path = path
+        self.kind = kind
+        try:
+            self._zip = zipfile.ZipFile(path)
+        except (zipfile.BadZipFile, OSError) as exc:
+            raise DatasetError(str(path), f"not a readable zip ({exc})") from None
+        self._members: dict[str, zipfile.ZipInfo] = {}
+        self.bad_members: list[Problem] = []
+        for info in self._zip.infolist():
+            if info.is_dir():
+                continue
+            parts = info.filename.replace("\\", "/").split("/")
+            if info.filename.startswith("/") or ".." in parts or (len(parts) > 1 and parts[0] != kind) or len(parts) > 2:
+                self.bad_members.append(Problem(self.label(info.filename), "refused zip member outside its folder"))
+                continue
+            self._members[parts[-1]] = info
+
+    def label(self, name: str) -> str:
+        return f"{self.path}:{self.kind}/{name}" if "/" not in name else f"{self.path}:{name}"
+
+    def names(self) -> list[str]:
+        return [n for n in self._members if not n.startswith(".")]
+
+    def read(self, name: str) -> bytes:
+        info = self._members[name]
+        label = self.label(name)
+        if info.file_size > MAX_FILE_BYTES:
+            raise DatasetError(label, f"refused: declares {info.file_size} bytes")
+        if info.compress_size and info.file_size / info.compress_size > MAX_ZIP_RATIO and info.file_size > 1 << 20:
+            raise DatasetError(label, "refused: compression ratio of a zip bomb")
+        try:
+            with self._zip.open(info) as fh:
+                data = fh.read(info.file_size + 1)
+        except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError) as exc:
+            raise DatasetError(label, f"cannot read zip member ({exc})") from None
+        if len(data) > info.file_size:
+            raise DatasetError(label, "refused: member inflates past its declared size")
+        return data
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _as_float_array(arr: np.ndarray, label: str, what: str) -> np.ndarray:
+    if arr.dtype.kind != "f":
+        raise DatasetError(label, f"{what} has dtype {arr.dtype}, expected float64")
+    if not np.isfinite(arr).all():
+        raise DatasetError(label, f"{what} contains NaN or inf")
+    return arr.astype(np.float64, copy=False)
+
+
+def validate_points(arr: np.ndarray, label: str) -> np.ndarray:
+    """A point cloud ``(N, 6)``: finite floats."""
+    if arr.ndim != 2 or arr.shape[1] != 6 or arr.shape[0] == 0:
+        raise DatasetError(label, f"point cloud has shape {arr.shape}, expected (N, 6) with N > 0")
+    return _as_float_array(arr, label, "point cloud")
+
+
+def validate_mask(arr: np.ndarray, label: str, n_points: int | None = None) -> np.ndarray:
+    """An object mask ``(N,)`` of 0/1 -> bool; its length must match the point cloud."""
+    if arr.ndim != 1:
+        raise DatasetError(label, f"mask has shape {arr.shape}, expected (N,)")
+    if arr.dtype.kind not in "biu":
+        raise DatasetError(label, f"mask has dtype {arr.dtype}, expected uint8")
+    if arr.size and not np.isin(arr, (0, 1)).all():
+        raise DatasetError(label, "mask holds values other than 0 and 1")
+    if n_points is not None and arr.shape[0] != n_points:
+        raise DatasetError(label, f"mask has {arr.shape[0]} entries but the point cloud has {n_points} points")
+    return arr.astype(bool)
+
+
+def validate_grasps(obj: object, label: str) -> Grasps:
+    """A pickled ``(Rts, ws)``: rigid poses and widths in (0, 0.2021] m."""
+    if not isinstance(obj, (tuple, list)) or len(obj) != 2:
+        raise DatasetError(label, "grasp file must hold a pair (poses, widths)")
+    poses, widths = obj
+    if not isinstance(poses, np.ndarray) or not isinstance(widths, np.ndarray):
+        raise DatasetError(label, "grasp poses and widths must be numpy arrays")
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise DatasetError(label, f"grasp poses have shape {poses.shape}, expected (M, 4, 4)")
+    if widths.shape != (poses.shape[0],):
+        raise DatasetError(label, f"{poses.shape[0]} grasp poses but widths of shape {widths.shape}")
+    poses = _as_float_array(poses, label, "grasp poses")
+    widths = _as_float_array(widths, label, "grasp widths")
+    if poses.shape[0]:
+        if not np.allclose(poses[:, 3], [0, 0, 0, 1], atol=ORTHO_TOL):
+            bad = int(np.nonzero(~np.isclose(poses[:, 3], [0, 0, 0, 1], atol=ORTHO_TOL).all(1))[0][0])
+            raise DatasetError(label, f"grasp {bad}: last row is not [0, 0, 0, 1]")
+        rot = poses[:, :3, :3]
+        ortho_err = np.abs(rot @ np.swapaxes(rot, 1, 2) - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(rot)
+        bad = np.nonzero((ortho_err > ORTHO_TOL) | (np.abs(det - 1) > ORTHO_TOL))[0]
+        if bad.size:
+            i = int(bad[0])
+            raise DatasetError(label, f"grasp {i}: rotation is not rigid (det {det[i]:.6f}, orthonormality error {ortho_err[i]:.2e})")
+        bad = np.nonzero((widths <= 0) | (widths > MAX_WIDTH))[0]
+        if bad.size:
+            i = int(bad[0])
+            raise DatasetError(label, f"grasp {i}: width {widths[i]:.4f} m outside (0, {MAX_WIDTH}]")
+    return Grasps(poses, widths)
+
+
+def validate_prompts(obj: object, label: str) -> list[str]:
+    """A pickled list of prompt strings."""
+    if not isinstance(obj, (list, tuple)) or not all(isinstance(p, str) for p in obj):
+        raise DatasetError(label, "prompt file must hold a list of strings")
+    return list(obj)
+
+
+# ----------------------------------------------------------------------------- dataset
+
+
+class Dataset:
+    """A Grasp-Anything-6D dataset root; lazy: opening it lists file names only."""
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise DatasetError(str(self.root), "not a folder")
+        self._sources: dict[str, _FolderSource | _ZipSource] = {}
+        self.open_problems: list[Problem] = []
+        for kind in KINDS:
+            folder, archive = self.root / kind, self.root / f"{kind}.zip"
+            if folder.is_dir():
+                self._sources[kind] = _FolderSource(folder, self.root)
+            elif archive.is_file():
+                try:
+                    src = _ZipSource(archive, kind)
+                except DatasetError as exc:
+                    self.open_problems.append(Problem(exc.file, exc.reason))
+                    continue
+                self._sources[kind] = src
+                self.open_problems.extend(src.bad_members)
+        if not self._sources and not self.open_problems:
+            raise DatasetError(str(self.root), "not a Grasp-Anything-6D dataset (no pc/, pc_mask/, grasp/ or grasp_prompt/, nor their .zip)")
+
+    @property
+    def kinds(self) -> list[str]:
+        """The kinds of file this dataset has (folder or zip)."""
+        return list(self._sources)
+
+    def layout(self) -> dict[str, str]:
+        """For each kind present, ``"folder"`` or ``"zip"``."""
+        return {k: "zip" if isinstance(s, _ZipSource) else "folder" for k, s in self._sources.items()}
+
+    @cached_property
+    def _index(self) -> tuple[dict[str, SceneFiles], list[Problem]]:
+        scenes: dict[str, SceneFiles] = {}
+        problems: list[Problem] = []
+        for kind, src in self._sources.items():
+            pattern = _NAME[kind]
+            for name in src.names():
+                m = pattern.match(name)
+                if not m:
+                    problems.append(Problem(src.label(name), f"unexpected file name in {kind}/"))
+                    continue
+                files = scenes.setdefault(m["scene"], SceneFiles())
+                if kind == "pc":
+                    files.pc = name
+                elif kind == "grasp_prompt":
+                    files.prompts = name
+                elif kind == "pc_mask":
+                    files.masks[int(m["obj"])] = name
+                else:
+                    files.grasps[int(m["obj"])] = name
+        return dict(sorted(scenes.items())), problems
+
+    def scene_ids(self) -> list[str]:
+        """All scene ids, sorted by name (the order the 80/20 split uses)."""
+        return list(self._index[0])
+
+    def name_problems(self) -> list[Problem]:
+        """Files whose names do not fit the layout, and zip members refused on opening."""
+        return self.open_problems + self._index[1]
+
+    def files(self, scene_id: str) -> SceneFiles:
+        """The files that make up ``scene_id``; raises LGrasp6DError for an unknown id."""
+        try:
+            return self._index[0][scene_id]
+        except KeyError:
+            raise LGrasp6DError(f"unknown scene {scene_id!r} in {self.root}") from None
+
+    def __len__(self) -> int:
+        return len(self._index[0])
+
+    def __contains__(self, scene_id: object) -> bool:
+        return scene_id in self._index[0]
+
+    def label(self, kind: str, name: str) -> str:
+        """The path (or zip:member) of a file, for messages."""
+        return self._sources[kind].label(name)
+
+    def _read(self, kind: str, name: str) -> bytes:
+        return self._sources[kind].read(name)
+
+    # -- typed loaders: each validates and raises DatasetError naming the file
+
+    def load_points(self, scene_id: str) -> np.ndarray | None:
+        """The scene's point cloud ``(N, 6)`` float64, or None when it has none."""
+        name = self.files(scene_id).pc
+        if name is None:
+            return None
+        label = self.label("pc", name)
+        return validate_points(loads_npy(self._read("pc", name), label), label)
+
+    def load_mask(self, scene_id: str, obj: int, n_points: int | None = None) -> np.ndarray | None:
+        """Object ``obj``'s mask as bool ``(N,)``, or None."""
+        name = self.files(scene_id).masks.get(obj)
+        if name is None:
+            return None
+        label = self.label("pc_mask", name)
+        return validate_mask(loads_npy(self._read("pc_mask", name), label), label, n_points)
+
+    def load_grasps(self, scene_id: str, obj: int) -> Grasps | None:
+        """Object ``obj``'s grasps, or None."""
+        name = self.files(scene_id).grasps.get(obj)
+        if name is None:
+            return None
+        label = self.label("grasp", name)
+        return validate_grasps(safe_pickle.loads(self._read("grasp", name), label), label)
+
+    def load_prompts(self, scene_id: str) -> list[str] | None:
+        """The scene's prompts (prompt i names object i), or None."""
+        name = self.files(scene_id).prompts
+        if name is None:
+            return None
+        label = self.label("grasp_prompt", name)
+        return validate_prompts(safe_pickle.loads(self._read("grasp_prompt", name), label), label)
+
+    def load_scene(self, scene_id: str) -> Scene:
+        """Everything stored for a scene; the first bad file raises DatasetError."""
+        files = self.files(scene_id)
+        points = self.load_points(scene_id)
+        n = None if points is None else points.shape[0]
+        return Scene(
+            id=scene_id,
+            points=points,
+            masks={i: self.load_mask(scene_id, i, n) for i in sorted(files.masks)},
+            grasps={i: self.load_grasps(scene_id, i) for i in sorted(files.grasps)},
+            prompts=self.load_prompts(scene_id),
+        )
+
+    def check_scene(self, scene_id: str) -> tuple[Scene, list[Problem]]:
+        """Load what can be loaded of a scene, collecting a Problem for each bad file instead of raising."""
+        files = self.files(scene_id)
+        scene = Scene(id=scene_id)
+        problems: list[Problem] = []
+
+        def attempt(fn, *args):
+            try:
+                return fn(*args)
+            except DatasetError as exc:
+                problems.append(Problem(exc.file, exc.reason))
+                return None
+
+        scene.points = attempt(self.load_points, scene_id)
+        n = None if scene.points is None else scene.points.shape[0]
+        for i in sorted(files.masks):
+            mask = attempt(self.load_mask, scene_id, i, n)
+            if mask is not None:
+                scene.masks[i] = mask
+        for i in sorted(files.grasps):
+            grasps = attempt(self.load_grasps, scene_id, i)
+            if grasps is not None:
+                scene.grasps[i] = grasps
+        scene.prompts = attempt(self.load_prompts, scene_id)
+        return scene, problems
+
+    def iter_checked(self) -> Iterator[tuple[Scene, list[Problem]]]:
+        """Every scene, loaded with its problems collected; one bad file never stops the rest."""
+        for scene_id in self.scene_ids():
+            yield self.check_scene(scene_id)
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Write via a temp file in the same folder and rename, so a reader never sees half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def _check_id(scene_id: str) -> None:
+    if not scene_id or "/" in scene_id or "\\" in scene_id or scene_id.startswith("."):
+        raise LGrasp6DError(f"invalid scene id {scene_id!r}")
+
+
+def write_points(root: str | os.PathLike, scene_id: str, points: np.ndarray) -> Path:
+    """Write ``pc/{scene}.npy`` (float64 (N, 6))."""
+    _check_id(scene_id)
+    path = Path(root) / "pc" / f"{scene_id}.npy"
+    arr = validate_points(np.ascontiguousarray(points, dtype=np.float64), str(path))
+    _atomic_write(path, dumps_npy(arr))
+    return path
+
+
+def write_mask(root: str | os.PathLike, scene_id: str, obj: int, mask: np.ndarray) -> Path:
+    """Write ``pc_mask/{scene}_{i}.npy`` (uint8 (N,))."""
+    _check_id(scene_id)
+    path = Path(root) / "pc_mask" / f"{scene_id}_{int(obj)}.npy"
+    arr = np.asarray(mask)
+    validate_mask(arr, str(path))
+    _atomic_write(path, dumps_npy(arr.astype(np.uint8)))
+    return path
+
+
+def write_grasps(root: str | os.PathLike, scene_id: str, obj: int, poses: np.ndarray, widths: np.ndarray) -> Path:
+    """Write ``grasp/{scene}_{i}`` (pickle of (Rts float64 (M, 4, 4), ws float64 (M,)))."""
+    _check_id(scene_id)
+    path = Path(root) / "grasp" / f"{scene_id}_{int(obj)}"
+    grasps = validate_grasps(
+        (np.ascontiguousarray(poses, dtype=np.float64), np.ascontiguousarray(widths, dtype=np.float64)), str(path)
+    )
+    _atomic_write(path, safe_pickle.dumps((grasps.poses, grasps.widths)))
+    return path
+
+
+def write_prompts(root: str | os.PathLike, scene_id: str, prompts: list[str]) -> Path:
+    """Write ``grasp_prompt/{scene}.pkl`` (pickle of list[str])."""
+    _check_id(scene_id)
+    path = Path(root) / "grasp_prompt" / f"{scene_id}.pkl"
+    _atomic_write(path, safe_pickle.dumps(validate_prompts(list(prompts), str(path))))
+    return path
+
+
+def write_scene(root: str | os.PathLike, scene: Scene) -> list[Path]:
+    """Write every part a scene has, in the folder layout."""
+    written = []
+    if scene.points is not None:
+        written.append(write_points(root, scene.id, scene.points))
+    for i, mask in sorted(scene.masks.items()):
+        written.append(write_mask(root, scene.id, i, mask))
+    for i, g in sorted(scene.grasps.items()):
+        written.append(write_grasps(root, scene.id, i, g.poses, g.widths))
+    if scene.prompts is not None:
+        written.append(write_prompts(root, scene.id, scene.prompts))
+    return written

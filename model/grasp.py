@@ -1,0 +1,35 @@
+"""The 7-D grasp vector ``[omega, u, 2 w / 0.202 - 1]`` and its conversion to poses and widths."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from model.se3 import Array, exp_se3, log_se3
+
+WIDTH_SCALE = 0.202  # m: the width that normalises to +1 (DESIGN.md)
+MAX_WIDTH = 0.2021  # m: Robotiq 2F-140 opening (202.1 mm); wider grasps are dropped
+
+
+def normalize_width(width: Array) -> Array:
+    """Opening width in metres -> the 7th grasp coordinate in [-1, 1]."""
+    return 2 * width / WIDTH_SCALE - 1
+
+
+def denormalize_width(value: Array) -> Array:
+    """The 7th grasp coordinate -> opening width in metres."""
+    return (value + 1) * WIDTH_SCALE / 2
+
+
+def poses_to_vectors(poses: Array, widths: Array) -> Array:
+    """Poses ``(..., 4, 4)`` and widths ``(...)`` -> grasp vectors ``(..., 7)``."""
+    xi = log_se3(poses)
+    w = normalize_width(widths)[..., None]
+    if isinstance(xi, torch.Tensor):
+        return torch.cat([xi, w.to(xi.dtype)], -1)
+    return np.concatenate([xi, np.asarray(w, dtype=xi.dtype)], -1)
+
+
+def vectors_to_poses(vectors: Array) -> tuple[Array, Array]:
+    """Grasp vectors ``(..., 7)`` -> (poses ``(..., 4, 4)``, widths ``(...)`` in metres)."""
+    return exp_se3(vectors[..., :6]), denormalize_width(vectors[..., 6])
