@@ -39,13 +39,14 @@ def _segments(width: float) -> list[tuple[tuple[float, float, float], tuple[floa
     ]
 
 
-def _prisms(width: float) -> list[trimesh.Trimesh]:
+def gripper_prisms(width: float) -> list[trimesh.Trimesh]:
+    """The four closed hexagonal prisms (stem, bar, left and right finger) in the grasp frame."""
     return [trimesh.creation.cylinder(radius=RADIUS, segment=seg, sections=SECTIONS) for seg in _segments(width)]
 
 
 def gripper_mesh(width: float = REFERENCE_WIDTH, pose: np.ndarray | None = None) -> trimesh.Trimesh:
     """The marker as one mesh in the grasp frame (or moved by ``pose``), for drawing and for the reference test."""
-    mesh = trimesh.util.concatenate(_prisms(float(width)))
+    mesh = trimesh.util.concatenate(gripper_prisms(float(width)))
     if pose is not None:
         mesh.apply_transform(np.asarray(pose, dtype=np.float64))
     return mesh
@@ -70,7 +71,7 @@ def _plane_model() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     a, b = 0.1, 0.2
     normals, d_a, d_b = [], [], []
-    for mesh_a, mesh_b in zip(_prisms(a), _prisms(b)):
+    for mesh_a, mesh_b in zip(gripper_prisms(a), gripper_prisms(b)):
         n_a, off_a = _planes(mesh_a)
         n_b, off_b = _planes(mesh_b)
         if n_a.shape != (SECTIONS + 2, 3) or not np.allclose(n_a, n_b, atol=1e-12):

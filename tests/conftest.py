@@ -1,0 +1,41 @@
+"""Shared test fixtures: the real Grasp-Anything-6D samples in ../shared (skipped when absent)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLES = REPO.parent / "shared" / "fixtures" / "grasp-anything-6d"
+
+
+@pytest.fixture(scope="session")
+def samples_root() -> Path:
+    """The real public samples (190 partial scenes); tests that need them skip without ../shared."""
+    if not SAMPLES.is_dir():
+        pytest.skip(f"real Grasp-Anything-6D samples not found at {SAMPLES} (they live in ../shared, outside the repo)")
+    return SAMPLES
+
+
+@pytest.fixture(scope="session")
+def sample_grasps(samples_root):
+    """All real grasp sets as (name, poses, widths), loaded with the project's safe reader."""
+    from model.ga6d_io import Dataset
+
+    ds = Dataset(samples_root)
+    out = []
+    for sid in ds.scene_ids():
+        for i in sorted(ds.files(sid).grasps):
+            g = ds.load_grasps(sid, i)
+            out.append((f"{sid}_{i}", g.poses, g.widths))
+    return out
+
+
+@pytest.fixture(scope="session")
+def sample_points(samples_root):
+    """All real point clouds as a list of (P, 6) arrays."""
+    from model.ga6d_io import Dataset
+
+    ds = Dataset(samples_root)
+    return [ds.load_points(s) for s in ds.scene_ids() if ds.files(s).pc]
