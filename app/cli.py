@@ -20,12 +20,12 @@ def _module(name: str):
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """The full parser; with ``only``, just that subcommand's arguments are loaded."""
+    """The parser; only the ``only`` subcommand's module is imported, so start-up stays fast."""
     parser = argparse.ArgumentParser(prog="lgrasp6d", description="LGrasp6D Studio: language-driven 6-DoF grasp detection.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, help_text in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        if only is None or only == name:
+        if only == name:
             _module(name).add_arguments(p)
     return parser
 
