@@ -1,0 +1,82 @@
+"""Versioned single-file checkpoints: weights plus the config and text encoder that made them.
+
+A checkpoint is a ``torch.save`` of plain containers and tensors only, so it loads with
+``weights_only=True`` (no code runs). It carries ``format`` (this module's version), the model
+config, the text-encoder name and the training step; loading checks all three and says what is
+wrong in one line. Writes are atomic: an interrupted save leaves the previous file intact.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from model.errors import LGrasp6DError
+
+FORMAT = "lgrasp6d-checkpoint/1"
+
+
+class CheckpointError(LGrasp6DError):
+    """A checkpoint file that cannot be used: missing, corrupt, another format or another encoder."""
+
+
+def save_checkpoint(
+    path: str | os.PathLike,
+    model_state: dict[str, torch.Tensor],
+    config: dict[str, Any],
+    text_encoder: str,
+    step: int = 0,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write a checkpoint atomically (temp file in the same folder, fsync, rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "config": dict(config),
+        "text_encoder": str(text_encoder),
+        "step": int(step),
+        "model": {k: v.detach().cpu() for k, v in model_state.items()},
+        "extra": dict(extra or {}),
+    }
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(payload, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike, text_encoder: str | None = None, map_location: str = "cpu") -> dict[str, Any]:
+    """Read and check a checkpoint; ``text_encoder``, when given, must match the one it was trained with."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint not found")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"{path}: not a readable checkpoint ({first[:160]})") from None
+    if not isinstance(payload, dict) or "format" not in payload:
+        raise CheckpointError(f"{path}: not an LGrasp6D checkpoint (no format field); convert official weights with `lgrasp6d convert-checkpoint`")
+    if payload["format"] != FORMAT:
+        raise CheckpointError(f"{path}: checkpoint format {payload['format']!r}, this version reads {FORMAT!r}")
+    for key, kind in (("config", dict), ("text_encoder", str), ("model", dict), ("step", int)):
+        if not isinstance(payload.get(key), kind):
+            raise CheckpointError(f"{path}: checkpoint field {key!r} is missing or malformed")
+    if text_encoder is not None and payload["text_encoder"] != text_encoder:
+        raise CheckpointError(
+            f"{path}: trained with text encoder {payload['text_encoder']!r}, but {text_encoder!r} was asked for"
+        )
+    return payload
