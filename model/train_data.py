@@ -1,0 +1,116 @@
+"""Training data: the paper's 80/20 split and batches that hold several grasps per scene.
+
+Each batch row is one (scene, prompted object): the scene's points, K grasp vectors of that
+object (so the scene encoder runs once per scene per step), the prompt's embedding, and the
+embeddings of the other objects' prompts in the scene (the negative-prompt targets, masked
+where a scene has fewer).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Literal, Sequence
+
+import numpy as np
+import torch
+
+from model.errors import LGrasp6DError
+from model.ga6d_io import Dataset
+from model.grasp import poses_to_vectors
+
+Split = Literal["train", "test", "all"]
+TRAIN_FRACTION = 0.8
+
+
+def split_ids(scene_ids: Sequence[str], split: Split) -> list[str]:
+    """Scenes sorted by name, first 80 % train, last 20 % test (the paper's protocol)."""
+    ids = sorted(scene_ids)
+    cut = int(round(len(ids) * TRAIN_FRACTION))
+    if split == "all":
+        return ids
+    if split == "train":
+        return ids[:cut]
+    if split == "test":
+        return ids[cut:]
+    raise LGrasp6DError(f"unknown split {split!r} (train, test or all)")
+
+
+@dataclass
+class Pair:
+    """One prompted object of one scene with everything training needs."""
+
+    scene_id: str
+    obj: int
+    prompt: str
+    negatives: list[str]
+    grasps: np.ndarray  # (M, 7) float32
+
+
+@dataclass
+class Batch:
+    points: torch.Tensor  # (B, N, 6)
+    grasps: torch.Tensor  # (B, K, 7)
+    text: torch.Tensor  # (B, D)
+    negatives: torch.Tensor  # (B, Mneg, D)
+    negative_mask: torch.Tensor  # (B, Mneg) bool, True where a negative exists
+
+    def to(self, device: torch.device | str) -> "Batch":
+        return Batch(*(t.to(device) for t in (self.points, self.grasps, self.text, self.negatives, self.negative_mask)))
+
+
+class PairDataset:
+    """Every (scene, object) with a prompt, a point cloud and grasps; scenes are held in memory once read."""
+
+    def __init__(self, dataset: Dataset, split: Split = "train", max_scenes: int | None = None) -> None:
+        self.dataset = dataset
+        self.pairs: list[Pair] = []
+        self._points: dict[str, np.ndarray] = {}
+        ids = split_ids(dataset.scene_ids(), split)
+        for sid in ids[:max_scenes] if max_scenes else ids:
+            files = dataset.files(sid)
+            if files.pc is None or files.prompts is None or not files.grasps:
+                continue
+            scene = dataset.load_scene(sid)
+            for i, g in sorted(scene.grasps.items()):
+                if i >= len(scene.prompts) or len(g.widths) == 0:
+                    continue
+                others = [p for j, p in enumerate(scene.prompts) if j != i]
+                vectors = poses_to_vectors(g.poses, g.widths).astype(np.float32)
+                self.pairs.append(Pair(sid, i, scene.prompts[i], others, vectors))
+            self._points[sid] = scene.points.astype(np.float32)
+        if not self.pairs:
+            raise LGrasp6DError(f"{dataset.root}: no scene in the {split} split has a point cloud, prompts and grasps")
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def prompts(self) -> list[str]:
+        """Every distinct prompt used as a condition or a negative, for embedding once."""
+        seen = dict.fromkeys(p for pair in self.pairs for p in [pair.prompt, *pair.negatives])
+        return list(seen)
+
+    def points(self, scene_id: str) -> np.ndarray:
+        return self._points[scene_id]
+
+    def batch(
+        self,
+        indices: Sequence[int],
+        grasps_per_pair: int,
+        embed: Callable[[list[str]], torch.Tensor],
+        rng: np.random.Generator,
+    ) -> Batch:
+        """Collate pairs: K grasps drawn (with replacement when an object has fewer) per pair."""
+        pairs = [self.pairs[i] for i in indices]
+        points = torch.from_numpy(np.stack([self._points[p.scene_id] for p in pairs]))
+        grasps = torch.from_numpy(
+            np.stack([p.grasps[rng.choice(len(p.grasps), grasps_per_pair, replace=len(p.grasps) < grasps_per_pair)] for p in pairs])
+        )
+        text = embed([p.prompt for p in pairs])
+        n_neg = max(1, max(len(p.negatives) for p in pairs))
+        negatives = torch.zeros(len(pairs), n_neg, text.shape[1], dtype=text.dtype)
+        mask = torch.zeros(len(pairs), n_neg, dtype=torch.bool)
+        for row, p in enumerate(pairs):
+            if p.negatives:
+                negatives[row, : len(p.negatives)] = embed(p.negatives)
+                mask[row, : len(p.negatives)] = True
+        return Batch(points, grasps, text, negatives, mask)
