@@ -427,8 +427,9 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def _check_id(scene_id: str) -> None:
-    if not scene_id or "/" in scene_id or "\\" in scene_id or scene_id.startswith("."):
-        raise LGrasp6DError(f"invalid scene id {scene_id!r}")
+    """Ids must be plain file names, and must not end in ``_<digits>`` (``{scene}_{i}`` would misparse)."""
+    if not scene_id or "/" in scene_id or "\\" in scene_id or scene_id.startswith(".") or re.search(r"_\d+$", scene_id):
+        raise LGrasp6DError(f"invalid scene id {scene_id!r} (a plain name, not ending in _<digits>)")
 
 
 def write_points(root: str | os.PathLike, scene_id: str, points: np.ndarray) -> Path:

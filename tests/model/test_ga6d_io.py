@@ -195,4 +195,6 @@ def test_writers_refuse_invalid_data(tmp_path):
         write_grasps(tmp_path, "s", 0, np.eye(4)[None], np.array([0.25]))
     with pytest.raises(LGrasp6DError, match="invalid scene id"):
         write_prompts(tmp_path, "../x", ["a"])
+    with pytest.raises(LGrasp6DError, match="invalid scene id"):
+        write_points(tmp_path, "scene_3", np.zeros((4, 6)))  # would read back as object 3 of "scene"
     assert not (tmp_path / "grasp").exists() or not list((tmp_path / "grasp").iterdir())

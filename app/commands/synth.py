@@ -1,0 +1,38 @@
+"""``lgrasp6d synth --out DIR --scenes N --seed S [--workers K] [--grasp-anything-2d]``: synthetic tabletops with grasps."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from annotate.synth import synthesize
+from model.errors import LGrasp6DError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, help="output root (Grasp-Anything-6D folders pc/, pc_mask/, grasp/, grasp_prompt/)")
+    parser.add_argument("--scenes", type=int, required=True, help="number of scenes (ids synth-<seed>-<index>)")
+    parser.add_argument("--seed", type=int, default=0, help="run seed; the same seed gives the same bytes (default 0)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1); output does not depend on it")
+    parser.add_argument(
+        "--grasp-anything-2d",
+        action="store_true",
+        help="also write the 2D Grasp-Anything layout (image/, depth/, mask/, grasp_label_positive/, prompt/) and truth_6d/",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+
+
+def run(args: argparse.Namespace) -> int:
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise LGrasp6DError(f"--out {args.out} exists and is not a folder")
+    report = synthesize(
+        args.out, args.scenes, args.seed, workers=args.workers, with_2d=args.grasp_anything_2d,
+        progress=not args.quiet and sys.stderr.isatty(),
+    )
+    if not args.quiet:
+        summary = report.summary()
+        width = max(len(k) for k in summary)
+        for key, value in summary.items():
+            print(f"{key:<{width}}  {value}")
+    return 0
