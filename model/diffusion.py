@@ -1,0 +1,325 @@
+"""Diffusion around the denoiser: the schedule, the training loss, DDPM/DDIM sampling with
+negative prompt guidance.
+
+Schedule (T = 200, beta linear 1e-4 -> 0.02), two conventions, both indexed by t = 0..T:
+
+* ``"paper"``: beta_1..beta_T = linspace(1e-4, 0.02, T), alpha_bar_t = prod_{i=1..t} alpha_i,
+  alpha_bar_0 = 1 (Ho et al.; the paper's equations).
+* ``"reference"``: what the reference code computes and its checkpoints were trained with:
+  beta_t = 1e-4 + (0.02 - 1e-4) t / T for t = 0..T and alpha_bar_t = prod_{i=0..t} alpha_i, so
+  alpha_bar includes alpha_0 (one step off the textbook). Its seven buffers are :meth:`Schedule.buffers`.
+
+Training draws t uniformly in 1..T. Sampling runs from t = T down to 1 (DDPM: all T steps with
+sigma_t = sqrt(beta_t) and no noise at t = 1, as the reference; DDIM: any subset of 1..T ending
+at 1, eta = 0 by default, whose last step lands on alpha_bar = 1, the clean grasp).
+
+Guidance, three branches as one batch: eps~ = eps(g, S, 0) + w (eps(g, S, t) - eps(g, S, n)),
+where the "empty" branch is the prompt multiplied by a zero mask (as the reference trains it) and
+``n`` is the negative embedding chosen by ``negative_mode``:
+
+* ``"learned"``: n = t~ = negative_net(mean(tokens) - t), the paper's learned negative prompt;
+* ``"user"``: n = mean_j u_j over the user-named negatives' embeddings u_1..u_k;
+* ``"both"``: n = (t~ + sum_j u_j) / (k + 1), the mean of the learned and the named ones.
+
+Averaging embeddings keeps the cost of a step independent of k. ``npg=False`` is the plain
+conditional model eps(g, S, t). Like the reference, the guided eps is clamped to [-1, 1]
+(``eps_clip``; ``None`` turns it off); the grasp itself is never clipped.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+
+from model.errors import InputError, LGrasp6DError
+from model.network import GRASP_DIM, LGrasp6DNet, SceneContext
+
+Convention = Literal["paper", "reference"]
+NegativeMode = Literal["learned", "user", "both"]
+StepCallback = Callable[[int, int, torch.Tensor], "bool | None"]
+
+
+class Cancelled(LGrasp6DError):
+    """Sampling was stopped by its cancel event or by a callback returning False."""
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Linear-beta schedule, float64 tensors of length T + 1 indexed by the diffusion step t."""
+
+    T: int
+    betas: torch.Tensor
+    alphas: torch.Tensor
+    alpha_bars: torch.Tensor
+    convention: Convention
+
+    @classmethod
+    def linear(
+        cls, T: int = 200, beta_1: float = 1e-4, beta_T: float = 0.02, convention: Convention = "paper"
+    ) -> Schedule:
+        """The schedule of the paper (``"paper"``) or exactly the reference code's (``"reference"``)."""
+        if T < 1:
+            raise InputError(f"T must be >= 1, got {T}")
+        steps = torch.arange(T + 1, dtype=torch.float64)
+        if convention == "reference":
+            betas = beta_1 + (beta_T - beta_1) * steps / T
+            alphas = 1 - betas
+            alpha_bars = torch.cumsum(torch.log(alphas), 0).exp()
+        elif convention == "paper":
+            betas = torch.zeros(T + 1, dtype=torch.float64)
+            betas[1:] = torch.linspace(beta_1, beta_T, T, dtype=torch.float64)
+            alphas = 1 - betas
+            alpha_bars = torch.cumprod(alphas, 0)  # alpha_0 = 1: alpha_bar_0 = 1
+        else:
+            raise InputError(f"unknown schedule convention {convention!r} (paper|reference)")
+        return cls(T, betas, alphas, alpha_bars, convention)
+
+    def buffers(self) -> dict[str, torch.Tensor]:
+        """The reference's seven schedule buffers (``alpha_t`` ... ``mab_over_sqrtmab``), float64 (T + 1,)."""
+        sqrtmab = torch.sqrt(1 - self.alpha_bars)
+        return {
+            "alpha_t": self.alphas,
+            "oneover_sqrta": 1 / torch.sqrt(self.alphas),
+            "sqrt_beta_t": torch.sqrt(self.betas),
+            "alphabar_t": self.alpha_bars,
+            "sqrtab": torch.sqrt(self.alpha_bars),
+            "sqrtmab": sqrtmab,
+            "mab_over_sqrtmab": (1 - self.alphas) / sqrtmab,
+        }
+
+    def q_sample(self, g0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """g_t = sqrt(alpha_bar_t) g0 + sqrt(1 - alpha_bar_t) noise (``t`` broadcast over the last axis)."""
+        ab = self.alpha_bars.to(g0.device)[t].unsqueeze(-1)
+        return (ab.sqrt() * g0 + (1 - ab).sqrt() * noise).to(g0.dtype)
+
+
+# -- step arithmetic (float64 coefficients, applied to float32 grasps) ----------------------------
+def ddpm_step(schedule: Schedule, g_t: torch.Tensor, eps: torch.Tensor, t: int, z: torch.Tensor | None) -> torch.Tensor:
+    """g_{t-1} = (g_t - beta_t / sqrt(1 - alpha_bar_t) eps) / sqrt(alpha_t) + sqrt(beta_t) z (z = 0 at t = 1)."""
+    a, ab, b = float(schedule.alphas[t]), float(schedule.alpha_bars[t]), float(schedule.betas[t])
+    out = (g_t - (b / (1 - ab) ** 0.5) * eps) / a**0.5
+    if t > 1 and z is not None:
+        out = out + b**0.5 * z
+    return out
+
+
+def ddim_step(
+    schedule: Schedule,
+    g_t: torch.Tensor,
+    eps: torch.Tensor,
+    t: int,
+    t_prev: int,
+    eta: float = 0.0,
+    z: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """DDIM (Song et al. eq. 12) from t to t_prev; ``t_prev = 0`` lands on alpha_bar = 1 (the clean grasp)."""
+    ab = float(schedule.alpha_bars[t])
+    ab_prev = 1.0 if t_prev <= 0 else float(schedule.alpha_bars[t_prev])
+    g0 = (g_t - (1 - ab) ** 0.5 * eps) / ab**0.5
+    sigma = eta * ((1 - ab_prev) / (1 - ab) * (1 - ab / ab_prev)) ** 0.5
+    out = ab_prev**0.5 * g0 + max(1 - ab_prev - sigma**2, 0.0) ** 0.5 * eps
+    if sigma > 0 and z is not None:
+        out = out + sigma * z
+    return out
+
+
+def ddim_timesteps(T: int, steps: int) -> list[int]:
+    """``steps`` distinct diffusion steps from T down to 1, evenly spaced."""
+    if not 1 <= steps <= T:
+        raise InputError(f"DDIM steps must be in 1..{T}, got {steps}")
+    if steps == 1:
+        return [T]
+    grid = torch.linspace(T, 1, steps, dtype=torch.float64).round().long().tolist()
+    return sorted(set(grid), reverse=True)
+
+
+# -- training -------------------------------------------------------------------------------------
+@dataclass
+class Losses:
+    """The training objective and its parts (``total`` carries the gradient)."""
+
+    total: torch.Tensor
+    noise: torch.Tensor
+    negative: torch.Tensor
+
+
+def training_loss(
+    net: LGrasp6DNet,
+    schedule: Schedule,
+    points: torch.Tensor,
+    g0: torch.Tensor,
+    text: torch.Tensor,
+    negatives: torch.Tensor,
+    negatives_mask: torch.Tensor,
+    *,
+    generator: torch.Generator | None = None,
+    p_uncond: float = 0.1,
+    weights: tuple[float, float] = (0.9, 0.1),
+    squared: bool = True,
+) -> Losses:
+    """0.9 * noise MSE + 0.1 * min over the scene's other prompts of ||t~ - t_i||^2.
+
+    ``points`` ``(B, N, 6)``; ``g0`` ``(B, G, 7)`` grasps of the prompted object (G per scene, so the
+    scene encoder runs once per scene); ``text`` ``(B, D)``; ``negatives`` ``(B, M, D)`` the other
+    objects' prompt embeddings with ``negatives_mask`` ``(B, M)`` (True = present). Scenes without
+    negatives add nothing to the negative term. Each grasp draws t in 1..T and drops the prompt
+    with probability ``p_uncond``. ``squared=False`` is the reference code's plain L2 distance.
+    """
+    B, G, _ = g0.shape
+    device = g0.device
+    context = net.encode_scene(points, generator=generator)
+    t = torch.randint(1, schedule.T + 1, (B, G), generator=generator, device=_gen_device(generator, device)).to(device)
+    noise = _randn((B, G, GRASP_DIM), generator, device, g0.dtype)
+    keep = (torch.rand((B, G, 1), generator=generator, device=_gen_device(generator, device)) >= p_uncond).to(device)
+    g_t = schedule.q_sample(g0, t, noise)
+    eps = net.predict_noise(g_t, t, text.unsqueeze(1), context, text_mask=keep.to(text.dtype))
+    noise_loss = torch.mean((eps - noise) ** 2)
+
+    predicted = net.negative_embedding(context, text)  # (B, D)
+    dist = (predicted.unsqueeze(1) - negatives).pow(2).sum(-1)  # (B, M)
+    if not squared:
+        dist = dist.clamp_min(1e-12).sqrt()
+    dist = dist.masked_fill(~negatives_mask, float("inf")).amin(1)
+    has = negatives_mask.any(1)
+    negative_loss = dist[has].mean() if bool(has.any()) else predicted.sum() * 0.0
+    total = weights[0] * noise_loss + weights[1] * negative_loss
+    return Losses(total, noise_loss.detach(), negative_loss.detach())
+
+
+def _gen_device(generator: torch.Generator | None, device: torch.device) -> torch.device:
+    return generator.device if generator is not None else device
+
+
+def _randn(shape, generator: torch.Generator | None, device: torch.device, dtype=torch.float32) -> torch.Tensor:
+    """Normal noise drawn on the generator's device (so a seed means the same numbers anywhere)."""
+    return torch.randn(shape, generator=generator, device=_gen_device(generator, device), dtype=dtype).to(device)
+
+
+# -- sampling -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Guidance:
+    """The embeddings a guided sampler conditions on, computed once per scene-prompt pair."""
+
+    text: torch.Tensor  # (D,)
+    negative: torch.Tensor | None  # (D,), None without NPG
+
+
+def guidance_embeddings(
+    net: LGrasp6DNet,
+    context: SceneContext,
+    text: torch.Tensor,
+    *,
+    npg: bool = True,
+    negative_mode: NegativeMode = "learned",
+    user_negatives: torch.Tensor | None = None,
+) -> Guidance:
+    """Prompt and negative embeddings for one scene (``context.batch == 1``); see the module docstring."""
+    text = text.reshape(-1)
+    if not npg:
+        return Guidance(text, None)
+    if negative_mode not in ("learned", "user", "both"):
+        raise InputError(f"unknown negative mode {negative_mode!r} (learned|user|both)")
+    users = None if user_negatives is None else user_negatives.reshape(-1, text.shape[0]).to(text)
+    if negative_mode != "learned" and (users is None or users.shape[0] == 0):
+        raise InputError(f"negative mode {negative_mode!r} needs at least one named negative")
+    parts = []
+    if negative_mode in ("learned", "both"):
+        parts.append(net.negative_embedding(context, text.unsqueeze(0)))
+    if negative_mode in ("user", "both"):
+        parts.append(users)
+    return Guidance(text, torch.cat(parts).mean(0))
+
+
+class GuidedEps:
+    """eps~ for one scene: the three guidance branches as one batch of 3n (or n without NPG)."""
+
+    def __init__(self, net: LGrasp6DNet, context: SceneContext, guidance: Guidance, w: float, eps_clip: float | None):
+        self.net, self.context, self.w, self.eps_clip = net, context, w, eps_clip
+        if guidance.negative is None:
+            self.texts = guidance.text.view(1, 1, -1)
+        else:  # branch 0: prompt x 0 mask (unconditional), 1: prompt, 2: negative
+            self.texts = torch.stack([guidance.text * 0, guidance.text, guidance.negative]).unsqueeze(1)
+
+    def __call__(self, g: torch.Tensor, t: int) -> torch.Tensor:
+        n = g.shape[0]
+        branches = self.texts.shape[0]
+        text = self.texts.expand(branches, n, -1).reshape(1, branches * n, -1)
+        eps = self.net.predict_noise(g.repeat(branches, 1).unsqueeze(0), t, text, self.context)[0]
+        if branches == 3:
+            e_uncond, e_text, e_neg = eps.split(n)
+            eps = e_uncond + self.w * (e_text - e_neg)
+        return eps.clamp(-self.eps_clip, self.eps_clip) if self.eps_clip is not None else eps
+
+
+@torch.no_grad()
+def sample(
+    net: LGrasp6DNet,
+    schedule: Schedule,
+    context: SceneContext,
+    text: torch.Tensor,
+    n: int = 64,
+    *,
+    sampler: Literal["ddpm", "ddim"] = "ddpm",
+    steps: int | None = None,
+    w: float = 0.2,
+    npg: bool = True,
+    negative_mode: NegativeMode = "learned",
+    user_negatives: torch.Tensor | None = None,
+    eta: float = 0.0,
+    eps_clip: float | None = 1.0,
+    generator: torch.Generator | None = None,
+    callback: StepCallback | None = None,
+    every: int = 1,
+    cancel: threading.Event | None = None,
+) -> torch.Tensor:
+    """Sample ``n`` grasp vectors ``(n, 7)`` for one scene (``context`` from ``net.encode_scene``).
+
+    ``sampler="ddpm"`` runs all T steps (``steps`` must be None or T); ``"ddim"`` runs ``steps``
+    (default 50) evenly spaced ones. ``generator`` fixes every random draw: the same seed gives the
+    same grasps. ``callback(i, t, g)`` is called after every ``every``-th step (and the last) with
+    the step count done, the diffusion step reached and the current grasps; returning False, or
+    setting ``cancel``, raises :class:`Cancelled`.
+    """
+    if context.batch != 1:
+        raise InputError(f"sample() takes one scene, the context holds {context.batch}")
+    if n < 1:
+        raise InputError(f"number of grasps must be >= 1, got {n}")
+    if every < 1:
+        raise InputError(f"callback interval must be >= 1, got {every}")
+    T = schedule.T
+    if sampler == "ddpm":
+        if steps not in (None, T):
+            raise InputError(f"DDPM runs all {T} steps (got steps={steps}); use the DDIM sampler for fewer")
+        times = list(range(T, 0, -1))
+    elif sampler == "ddim":
+        times = ddim_timesteps(T, 50 if steps is None else steps)
+    else:
+        raise InputError(f"unknown sampler {sampler!r} (ddpm|ddim)")
+    device = context.tokens.device
+    guided = GuidedEps(
+        net,
+        context,
+        guidance_embeddings(net, context, text.to(device), npg=npg, negative_mode=negative_mode, user_negatives=user_negatives),
+        w,
+        eps_clip,
+    )
+    g = _randn((n, GRASP_DIM), generator, device)
+    for i, t in enumerate(times):
+        if cancel is not None and cancel.is_set():
+            raise Cancelled("sampling cancelled")
+        t_next = times[i + 1] if i + 1 < len(times) else 0
+        eps = guided(g, t)
+        if sampler == "ddpm":
+            g = ddpm_step(schedule, g, eps, t, _randn((n, GRASP_DIM), generator, device) if t > 1 else None)
+        else:
+            z = _randn((n, GRASP_DIM), generator, device) if eta > 0 and t_next > 0 else None
+            g = ddim_step(schedule, g, eps, t, t_next, eta, z)
+        done = i + 1
+        if callback is not None and (done % every == 0 or done == len(times)):
+            if callback(done, t_next, g.clone()) is False:
+                raise Cancelled("sampling cancelled by the progress callback")
+    return g

@@ -1,0 +1,167 @@
+"""The LGrasp6D denoiser: scene tokens, grasp/text/time query, cross-attention, noise and negative heads.
+
+Module names and shapes follow the reference (``../shared/notes/reference-state-dict.txt``) with
+the width ``D`` of the text encoder (512 for CLIP, where a converted checkpoint loads by stripping
+the ``noise_predictor.`` prefix; 384 for MiniLM):
+
+* ``grasp_encoder.net``: Linear 7->64, ReLU, Linear 64->256, ReLU, Linear 256->D
+* ``time_encoder``: sinusoidal 64-D (32 sin, 32 cos, frequencies exp(-ln(1e4) i / 31))
+* ``grasp_pos_prompt_time_net``: Linear(D+64, D), LayerNorm, ReLU, Linear(D, D) on
+  ``concat(grasp_emb + masked text_emb, time_emb)``: the attention query
+* ``cross_attention``: ``nn.MultiheadAttention(D, 4, batch_first=True)`` over the 128 scene tokens
+* ``final_net``: Linear(D, 128), LayerNorm, ReLU, Linear(128, 7) on attention output + query
+* ``negative_net``: Linear(D, D), LayerNorm, ReLU, Linear(D, D) on ``mean(tokens) - t``: the
+  learned negative prompt embedding t~
+
+The scene is encoded once (:meth:`LGrasp6DNet.encode_scene`) into a :class:`SceneContext` that also
+holds the attention keys and values, projected once with the packed ``in_proj`` weights of the
+``nn.MultiheadAttention`` module (so its parameters stay the loadable ones); every denoising step
+then only projects its queries (:meth:`LGrasp6DNet.predict_noise`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from model.errors import InputError
+from model.pointnet2 import PointNet2Encoder
+
+GRASP_DIM = 7
+TIME_DIM = 64
+HEADS = 4
+
+
+class SinusoidalTimeEmbedding(nn.Module):
+    """``t`` ``(...)`` -> ``(..., dim)``: ``[sin(t f_i), cos(t f_i)]``, ``f_i = exp(-ln(1e4) i / (dim/2 - 1))``."""
+
+    def __init__(self, dim: int = TIME_DIM) -> None:
+        super().__init__()
+        half = dim // 2
+        freqs = torch.exp(torch.arange(half, dtype=torch.float32) * -(math.log(10000.0) / (half - 1)))
+        self.register_buffer("freqs", freqs, persistent=False)
+        self.dim = dim
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        arg = t.to(self.freqs.dtype).unsqueeze(-1) * self.freqs
+        return torch.cat([arg.sin(), arg.cos()], -1)
+
+
+class GraspEncoder(nn.Module):
+    """The grasp MLP 7 -> 64 -> 256 -> D (``grasp_encoder.net`` in the reference)."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(GRASP_DIM, 64), nn.ReLU(), nn.Linear(64, 256), nn.ReLU(), nn.Linear(256, dim)
+        )
+
+    def forward(self, g: torch.Tensor) -> torch.Tensor:
+        return self.net(g)
+
+
+def _mlp(dim_in: int, dim_hidden: int, dim_out: int) -> nn.Sequential:
+    """Linear, LayerNorm, ReLU, Linear: the reference's head shape (indices 0, 1, 3 carry weights)."""
+    return nn.Sequential(nn.Linear(dim_in, dim_hidden), nn.LayerNorm(dim_hidden), nn.ReLU(), nn.Linear(dim_hidden, dim_out))
+
+
+@dataclass(frozen=True)
+class SceneContext:
+    """Everything about a batch of scenes that no denoising step changes.
+
+    ``tokens`` ``(B, n, D)``; ``keys``/``values`` ``(B, heads, n, D/heads)`` (the attention's
+    projections of the tokens); ``mean`` ``(B, D)`` (the scene embedding the negative head uses).
+    """
+
+    tokens: torch.Tensor
+    keys: torch.Tensor
+    values: torch.Tensor
+    mean: torch.Tensor
+
+    @property
+    def batch(self) -> int:
+        return self.tokens.shape[0]
+
+
+class LGrasp6DNet(nn.Module):
+    """The denoising network eps(g_t, S, t, step) and the negative prompt head t~(S, t)."""
+
+    def __init__(self, dim: int = 384, heads: int = HEADS) -> None:
+        super().__init__()
+        if dim % heads:
+            raise InputError(f"width {dim} is not divisible by {heads} attention heads")
+        self.dim = dim
+        self.heads = heads
+        self.scene_encoder = PointNet2Encoder(dim)
+        self.time_encoder = SinusoidalTimeEmbedding(TIME_DIM)
+        self.grasp_encoder = GraspEncoder(dim)
+        self.negative_net = _mlp(dim, dim, dim)
+        self.grasp_pos_prompt_time_net = _mlp(dim + TIME_DIM, dim, dim)
+        self.cross_attention = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.final_net = _mlp(dim, 128, GRASP_DIM)
+
+    # -- once per scene -------------------------------------------------------------------------
+    def encode_scene(
+        self,
+        points: torch.Tensor,
+        *,
+        generator: torch.Generator | None = None,
+        fps_start: int | None = None,
+    ) -> SceneContext:
+        """Scene points ``(B, N, 6)`` -> :class:`SceneContext` (tokens, keys, values, mean)."""
+        return self.context_from_tokens(self.scene_encoder(points, generator=generator, fps_start=fps_start))
+
+    def context_from_tokens(self, tokens: torch.Tensor) -> SceneContext:
+        """Project tokens ``(B, n, D)`` to the attention's keys and values, once."""
+        B, n, D = tokens.shape
+        _, w_k, w_v = self.cross_attention.in_proj_weight.chunk(3)
+        _, b_k, b_v = self.cross_attention.in_proj_bias.chunk(3)
+        split = (B, n, self.heads, D // self.heads)
+        keys = F.linear(tokens, w_k, b_k).view(split).transpose(1, 2)
+        values = F.linear(tokens, w_v, b_v).view(split).transpose(1, 2)
+        return SceneContext(tokens, keys, values, tokens.mean(1))
+
+    def negative_embedding(self, context: SceneContext, text: torch.Tensor) -> torch.Tensor:
+        """The learned negative prompt t~ = negative_net(mean(tokens) - t) ``(B, D)`` for ``text`` ``(B, D)``."""
+        return self.negative_net(context.mean - text)
+
+    # -- every step -----------------------------------------------------------------------------
+    def query(self, g_t: torch.Tensor, step: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """Fused grasp/text/time feature ``(..., D)``: the attention query. ``text`` is already masked."""
+        fused = torch.cat([self.grasp_encoder(g_t) + text, self.time_encoder(step)], -1)
+        return self.grasp_pos_prompt_time_net(fused)
+
+    def attend(self, query: torch.Tensor, context: SceneContext) -> torch.Tensor:
+        """Cross-attention of ``query`` ``(B, G, D)`` over each scene's cached keys/values -> ``(B, G, D)``."""
+        B, G, D = query.shape
+        attn = self.cross_attention
+        w_q, b_q = attn.in_proj_weight[:D], attn.in_proj_bias[:D]
+        q = F.linear(query, w_q, b_q).view(B, G, self.heads, D // self.heads).transpose(1, 2)
+        out = F.scaled_dot_product_attention(q, context.keys, context.values)
+        return attn.out_proj(out.transpose(1, 2).reshape(B, G, D))
+
+    def predict_noise(
+        self,
+        g_t: torch.Tensor,
+        step: torch.Tensor,
+        text: torch.Tensor,
+        context: SceneContext,
+        text_mask: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Predicted noise ``(B, G, 7)`` for grasps ``g_t`` ``(B, G, 7)`` in ``context``'s ``B`` scenes.
+
+        ``step`` ``(B, G)`` (or broadcastable) is the diffusion step t in 1..T; ``text`` ``(B, G, D)``
+        (or ``(B, 1, D)``) the prompt embedding; ``text_mask`` (broadcastable to ``(B, G, 1)``,
+        1 keep / 0 drop) multiplies it, as the reference drops the prompt.
+        """
+        if g_t.dim() != 3 or g_t.shape[0] != context.batch or g_t.shape[-1] != GRASP_DIM:
+            raise InputError(f"grasps must be (B={context.batch}, G, 7), got {tuple(g_t.shape)}")
+        if text_mask is not None:
+            text = text * text_mask
+        step = torch.as_tensor(step, device=g_t.device).expand(g_t.shape[:-1])
+        q = self.query(g_t, step, text)
+        return self.final_net(self.attend(q, context) + q)

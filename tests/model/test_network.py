@@ -1,0 +1,102 @@
+"""Denoiser: time embedding, reference parameter layout, cached keys/values vs nn.MultiheadAttention."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from model.errors import InputError
+from model.network import LGrasp6DNet, SinusoidalTimeEmbedding
+from model.reference_ops import predict_noise_reference
+
+NOTES = Path(__file__).resolve().parents[3] / "shared" / "notes" / "reference-state-dict.txt"
+
+
+def test_time_embedding_is_32_sin_32_cos():
+    emb = SinusoidalTimeEmbedding(64)
+    t = torch.tensor([0, 1, 200])
+    out = emb(t)
+    assert out.shape == (3, 64)
+    torch.testing.assert_close(out[0], torch.cat([torch.zeros(32), torch.ones(32)]))
+    i = torch.arange(32, dtype=torch.float64)
+    f = torch.exp(-math.log(1e4) * i / 31)
+    torch.testing.assert_close(out[2].double(), torch.cat([torch.sin(200 * f), torch.cos(200 * f)]), atol=1e-4, rtol=0)
+    assert abs(float(emb.freqs[-1]) - 1e-4) < 1e-9  # the last frequency is exactly 1/10^4
+
+
+@pytest.mark.skipif(not NOTES.is_file(), reason=f"{NOTES} not present")
+def test_state_dict_is_the_references_at_512():
+    want = {}
+    for line in NOTES.read_text().splitlines():
+        parts = line.split("\t")
+        if len(parts) == 3 and parts[0].startswith("noise_predictor."):
+            want[parts[0].removeprefix("noise_predictor.")] = tuple(int(x) for x in parts[1].strip("()").split(",") if x.strip())
+    got = {k: tuple(v.shape) for k, v in LGrasp6DNet(512).state_dict().items()}
+    assert got == want
+
+
+def _net_and_context(dim=64, scenes=2, seed=0):
+    torch.manual_seed(seed)
+    net = LGrasp6DNet(dim).eval()
+    tokens = torch.randn(scenes, 128, dim)
+    return net, net.context_from_tokens(tokens), tokens
+
+
+def test_cached_keys_values_equal_multihead_attention():
+    net, ctx, tokens = _net_and_context()
+    B, G, D = 2, 5, 64
+    g = torch.randn(B, G, 7)
+    t = torch.randint(1, 201, (B, G))
+    text = torch.randn(B, G, D)
+    with torch.no_grad():
+        ours = net.predict_noise(g, t, text, ctx)
+        ref = predict_noise_reference(
+            net,
+            g.reshape(-1, 7),
+            t.reshape(-1),
+            text.reshape(-1, D),
+            tokens.repeat_interleave(G, 0),  # every query with its own copy of its scene's tokens
+        ).view(B, G, 7)
+    assert ours.shape == (B, G, 7)
+    torch.testing.assert_close(ours, ref, atol=1e-5, rtol=1e-5)
+    # and the grasps of different scenes really see different tokens
+    with torch.no_grad():
+        swapped = net.predict_noise(g, t, text, net.context_from_tokens(tokens.flip(0)))
+    assert (swapped - ours).abs().max() > 1e-4
+
+
+def test_text_mask_and_broadcast_text():
+    net, ctx, _ = _net_and_context()
+    g = torch.randn(2, 3, 7)
+    text = torch.randn(2, 1, 64)
+    with torch.no_grad():
+        full = net.predict_noise(g, 10, text.expand(2, 3, 64), ctx)
+        bcast = net.predict_noise(g, 10, text, ctx)
+        masked = net.predict_noise(g, 10, text, ctx, text_mask=torch.zeros(2, 3, 1))
+        empty = net.predict_noise(g, 10, torch.zeros(2, 3, 64), ctx)
+    torch.testing.assert_close(full, bcast)
+    torch.testing.assert_close(masked, empty)
+    assert (masked - full).abs().max() > 1e-4
+
+
+def test_negative_head_uses_the_token_mean():
+    net, ctx, tokens = _net_and_context()
+    text = torch.randn(2, 64)
+    with torch.no_grad():
+        got = net.negative_embedding(ctx, text)
+        want = net.negative_net(tokens.mean(1) - text)
+    torch.testing.assert_close(got, want)
+    assert got.shape == (2, 64)
+
+
+def test_bad_shapes_are_input_errors():
+    net, ctx, _ = _net_and_context()
+    with pytest.raises(InputError):
+        net.predict_noise(torch.randn(3, 4, 7), 5, torch.randn(3, 4, 64), ctx)  # 3 grasp sets, 2 scenes
+    with pytest.raises(InputError):
+        net.predict_noise(torch.randn(2, 4, 6), 5, torch.randn(2, 4, 64), ctx)
+    with pytest.raises(InputError):
+        LGrasp6DNet(30)
