@@ -12,11 +12,15 @@ from model.errors import LGrasp6DError
 COMMANDS: dict[str, str] = {
     "info": "summarise a Grasp-Anything-6D dataset and list its problems",
     "synth": "generate synthetic cluttered scenes with analytic grasps",
+    "train": "train the LGrasp6D diffusion model on a Grasp-Anything-6D folder",
+    "sample": "detect grasps for a prompt in one scene",
+    "eval": "evaluate a checkpoint: CR, EMD, CFR, IT, target and confusion rates",
+    "convert-checkpoint": "convert a checkpoint of the reference implementation into ours",
 }
 
 
 def _module(name: str):
-    return importlib.import_module(f"app.commands.{name}")
+    return importlib.import_module(f"app.commands.{name.replace('-', '_')}")
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:

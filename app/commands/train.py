@@ -1,0 +1,39 @@
+"""``lgrasp6d train --data DIR --out RUN_DIR [...]``: train LGrasp6D (CPU, one GPU, or ``torchrun`` for several)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from model.train import TrainConfig, train
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    d = TrainConfig(data="", out="")
+    parser.add_argument("--data", required=True, help="Grasp-Anything-6D folder (the first 80%% of scenes by name are trained on)")
+    parser.add_argument("--out", required=True, help="run folder: last.pt, log.jsonl, loss.png")
+    parser.add_argument("--text-encoder", default=d.text_encoder, choices=["minilm", "clip"], help="frozen text encoder (default minilm)")
+    parser.add_argument("--max-steps", type=int, default=d.max_steps, help=f"optimiser steps (default {d.max_steps})")
+    parser.add_argument("--batch-scenes", type=int, default=d.batch_scenes, help=f"scene-prompt pairs per step (default {d.batch_scenes})")
+    parser.add_argument("--grasps-per-scene", type=int, default=d.grasps_per_scene, help=f"grasps per pair (default {d.grasps_per_scene})")
+    parser.add_argument("--lr", type=float, default=d.lr, help="Adam learning rate (default 1e-3)")
+    parser.add_argument("--weight-decay", type=float, default=d.weight_decay, help="Adam weight decay (default 1e-4)")
+    parser.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every, help=f"steps between checkpoints (default {d.checkpoint_every})")
+    parser.add_argument("--log-every", type=int, default=d.log_every, help=f"steps between log lines (default {d.log_every})")
+    parser.add_argument("--seed", type=int, default=d.seed)
+    parser.add_argument("--split", default=d.split, choices=["train", "all"], help="train on the 80%% split (default) or on everything")
+    parser.add_argument("--max-scenes", type=int, default=None, help="use only the first K scenes of the split")
+    parser.add_argument("--device", default=d.device, choices=["cpu", "cuda"])
+    parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = TrainConfig(
+        data=args.data, out=args.out, text_encoder=args.text_encoder, max_steps=args.max_steps,
+        batch_scenes=args.batch_scenes, grasps_per_scene=args.grasps_per_scene, lr=args.lr,
+        weight_decay=args.weight_decay, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
+        seed=args.seed, split=args.split, device=args.device, max_scenes=args.max_scenes,
+    )
+    path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
+    print(f"checkpoint: {path}")
+    return 0

@@ -1,0 +1,206 @@
+"""The training loop: the paper's objective on (scene, prompt) batches, on CPU, one GPU or many (torchrun).
+
+Each step draws ``batch_scenes`` (scene, object) pairs and ``grasps_per_scene`` grasps of each,
+so the scene encoder runs once per scene per step. Adam (lr 1e-3, weight decay 1e-4) on
+``0.9 L_noise + 0.1 L_negative`` with the prompt dropped with p = 0.1 (model/diffusion.py).
+Under ``torchrun`` the network is wrapped in DistributedDataParallel, each rank draws its own
+pairs and rank 0 alone logs and writes checkpoints. Prompt embeddings are computed once for the
+whole training set (and cached on disk by the text encoder).
+
+A run folder holds ``last.pt`` (every ``checkpoint_every`` steps and at the end, written
+atomically, with optimiser and RNG state so ``resume`` continues exactly), ``log.jsonl`` (one
+line per logged step) and ``loss.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from tqdm import tqdm
+
+from model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from model.diffusion import Schedule, training_loss
+from model.errors import LGrasp6DError
+from model.ga6d_io import Dataset
+from model.network import LGrasp6DNet
+from model.text_encoder import get_text_encoder
+from model.train_data import PairDataset
+
+CHECKPOINT_NAME = "last.pt"
+
+
+class Objective(torch.nn.Module):
+    """The loss as a module's forward, so DistributedDataParallel sees the call and syncs gradients."""
+
+    def __init__(self, net: LGrasp6DNet, schedule: Schedule, p_uncond: float) -> None:
+        super().__init__()
+        self.net = net
+        self.schedule = schedule
+        self.p_uncond = p_uncond
+
+    def forward(self, points, grasps, text, negatives, negative_mask, generator=None):
+        losses = training_loss(self.net, self.schedule, points, grasps, text, negatives, negative_mask,
+                               generator=generator, p_uncond=self.p_uncond)
+        return losses.total, losses.noise, losses.negative
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run (stored in its checkpoints)."""
+
+    data: str
+    out: str
+    text_encoder: str = "minilm"
+    max_steps: int = 20000
+    batch_scenes: int = 8
+    grasps_per_scene: int = 16
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    p_uncond: float = 0.1
+    T: int = 200
+    schedule: str = "paper"
+    checkpoint_every: int = 500
+    log_every: int = 10
+    seed: int = 0
+    split: str = "train"
+    device: str = "cpu"
+    max_scenes: int | None = None
+
+
+def model_config(dim: int, cfg: TrainConfig) -> dict:
+    """The checkpoint ``config`` every loader reads (dim, T, schedule, width convention)."""
+    return {"dim": dim, "T": cfg.T, "schedule": cfg.schedule, "width": "normalized", "train": asdict(cfg)}
+
+
+def _distributed() -> tuple[int, int]:
+    """(rank, world size): torchrun sets WORLD_SIZE; a plain run is rank 0 of 1."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return (dist.get_rank() if world > 1 else 0), world
+
+
+def _device(name: str, rank: int) -> torch.device:
+    if name == "cuda":
+        if not torch.cuda.is_available():
+            raise LGrasp6DError("--device cuda asked for, but no CUDA device is available")
+        local = int(os.environ.get("LOCAL_RANK", rank))
+        torch.cuda.set_device(local)
+        return torch.device("cuda", local)
+    if name != "cpu":
+        raise LGrasp6DError(f"unknown device {name!r} (cpu or cuda)")
+    return torch.device("cpu")
+
+
+def _plot(log_path: Path, png: Path) -> None:
+    """Loss curves from the JSONL log (noise, negative, total) on a log scale."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+    if not rows:
+        return
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    steps = [r["step"] for r in rows]
+    for key in ("loss", "noise", "negative"):
+        ax.plot(steps, [r[key] for r in rows], label=key)
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    tmp = png.with_suffix(".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, png)
+
+
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path:
+    """Run (or continue) training; returns the path of the final checkpoint."""
+    if cfg.max_steps < 1 or cfg.batch_scenes < 1 or cfg.grasps_per_scene < 1:
+        raise LGrasp6DError("--max-steps, --batch-scenes and --grasps-per-scene must be at least 1")
+    rank, world = _distributed()
+    device = _device(cfg.device, rank)
+    out = Path(cfg.out)
+    ckpt_path = out / CHECKPOINT_NAME
+    pairs = PairDataset(Dataset(cfg.data), cfg.split, cfg.max_scenes)
+    encoder = get_text_encoder(cfg.text_encoder)
+    prompts = pairs.prompts()
+    table = dict(zip(prompts, encoder.encode(prompts)))
+
+    def embed(texts: list[str]) -> torch.Tensor:
+        return torch.stack([table[t] for t in texts])
+
+    torch.manual_seed(cfg.seed)
+    net = LGrasp6DNet(encoder.dim).to(device)
+    schedule = Schedule.linear(cfg.T, convention=cfg.schedule)  # type: ignore[arg-type]
+    optim = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    rng = np.random.default_rng([cfg.seed, rank])
+    gen = torch.Generator(device="cpu").manual_seed(cfg.seed * 1000 + rank)
+    step = 0
+    if resume and ckpt_path.is_file():
+        state = load_checkpoint(ckpt_path, text_encoder=cfg.text_encoder)
+        if state["config"].get("dim") != encoder.dim:
+            raise CheckpointError(f"{ckpt_path}: width {state['config'].get('dim')} does not match encoder {cfg.text_encoder}")
+        net.load_state_dict(state["model"])
+        optim.load_state_dict(state["extra"]["optimizer"])
+        rng.bit_generator.state = state["extra"]["numpy_rng"][rank] if world > 1 else state["extra"]["numpy_rng"][0]
+        gen.set_state(state["extra"]["torch_rng"])
+        step = state["step"]
+    elif resume:
+        raise LGrasp6DError(f"--resume: no checkpoint at {ckpt_path}")
+    objective = Objective(net, schedule, cfg.p_uncond)
+    model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "log.jsonl"
+
+    def save(at: int) -> None:
+        save_checkpoint(
+            ckpt_path,
+            net.state_dict(),
+            model_config(encoder.dim, cfg),
+            cfg.text_encoder,
+            step=at,
+            extra={"optimizer": optim.state_dict(), "numpy_rng": [rng.bit_generator.state], "torch_rng": gen.get_state()},
+        )
+
+    bar = tqdm(total=cfg.max_steps, initial=step, desc="train", unit="step", disable=not progress or rank != 0, file=sys.stderr)
+    model.train()
+    start = time.perf_counter()
+    try:
+        while step < cfg.max_steps:
+            idx = rng.integers(0, len(pairs), cfg.batch_scenes)
+            batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng).to(device)
+            total, noise, negative = model(batch.points, batch.grasps, batch.text, batch.negatives,
+                                           batch.negative_mask, generator=gen)
+            optim.zero_grad(set_to_none=True)
+            total.backward()
+            optim.step()
+            step += 1
+            bar.update()
+            if rank == 0 and (step % cfg.log_every == 0 or step == cfg.max_steps):
+                row = {"step": step, "loss": float(total.detach()), "noise": float(noise),
+                       "negative": float(negative), "seconds": round(time.perf_counter() - start, 3)}
+                with open(log_path, "a") as fh:
+                    fh.write(json.dumps(row) + "\n")
+                bar.set_postfix(loss=f"{row['loss']:.4f}", noise=f"{row['noise']:.4f}", neg=f"{row['negative']:.4f}")
+            if rank == 0 and (step % cfg.checkpoint_every == 0 or step == cfg.max_steps):
+                save(step)
+                _plot(log_path, out / "loss.png")
+    finally:
+        bar.close()
+    if world > 1:
+        dist.barrier()
+    return ckpt_path
