@@ -160,6 +160,7 @@ def training_loss(
     p_uncond: float = 0.1,
     weights: tuple[float, float] = (0.9, 0.1),
     squared: bool = True,
+    context: SceneContext | None = None,
 ) -> Losses:
     """0.9 * noise MSE + 0.1 * min over the scene's other prompts of ||t~ - t_i||^2.
 
@@ -168,10 +169,12 @@ def training_loss(
     objects' prompt embeddings with ``negatives_mask`` ``(B, M)`` (True = present). Scenes without
     negatives add nothing to the negative term. Each grasp draws t in 1..T and drops the prompt
     with probability ``p_uncond``. ``squared=False`` is the reference code's plain L2 distance.
+    ``context`` replaces encoding ``points`` when the scene encoder is frozen and its tokens cached.
     """
     B, G, _ = g0.shape
     device = g0.device
-    context = net.encode_scene(points, generator=generator)
+    if context is None:
+        context = net.encode_scene(points, generator=generator)
     t = torch.randint(1, schedule.T + 1, (B, G), generator=generator, device=_gen_device(generator, device)).to(device)
     noise = _randn((B, G, GRASP_DIM), generator, device, g0.dtype)
     keep = (torch.rand((B, G, 1), generator=generator, device=_gen_device(generator, device)) >= p_uncond).to(device)

@@ -46,9 +46,10 @@ class Objective(torch.nn.Module):
         self.schedule = schedule
         self.p_uncond = p_uncond
 
-    def forward(self, points, grasps, text, negatives, negative_mask, generator=None):
+    def forward(self, points, grasps, text, negatives, negative_mask, generator=None, tokens=None):
+        context = None if tokens is None else self.net.context_from_tokens(tokens)
         losses = training_loss(self.net, self.schedule, points, grasps, text, negatives, negative_mask,
-                               generator=generator, p_uncond=self.p_uncond)
+                               generator=generator, p_uncond=self.p_uncond, context=context)
         return losses.total, losses.noise, losses.negative
 
 
@@ -73,6 +74,7 @@ class TrainConfig:
     split: str = "train"
     device: str = "cpu"
     max_scenes: int | None = None
+    freeze_encoder: bool = False
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
@@ -126,6 +128,22 @@ def _plot(log_path: Path, png: Path) -> None:
     os.replace(tmp, png)
 
 
+@torch.no_grad()
+def _frozen_tokens(net: LGrasp6DNet, pairs: PairDataset, device: torch.device, seed: int) -> dict[str, torch.Tensor]:
+    """Freeze the scene encoder (eval mode, no gradient) and encode every training scene once.
+
+    The paper froze its encoder after 100 epochs; with it frozen, each step costs only the
+    denoiser, which is what makes CPU training practical.
+    """
+    net.scene_encoder.eval()
+    net.scene_encoder.requires_grad_(False)
+    out = {}
+    for k, sid in enumerate(dict.fromkeys(p.scene_id for p in pairs.pairs)):
+        points = torch.from_numpy(pairs.points(sid)).unsqueeze(0).to(device)
+        out[sid] = net.scene_encoder(points, fps_start=0)[0]
+    return out
+
+
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path:
     """Run (or continue) training; returns the path of the final checkpoint."""
     if cfg.max_steps < 1 or cfg.batch_scenes < 1 or cfg.grasps_per_scene < 1:
@@ -160,6 +178,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
         step = state["step"]
     elif resume:
         raise LGrasp6DError(f"--resume: no checkpoint at {ckpt_path}")
+    tokens = _frozen_tokens(net, pairs, device, cfg.seed) if cfg.freeze_encoder else None
     objective = Objective(net, schedule, cfg.p_uncond)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
     if rank == 0:
@@ -178,13 +197,16 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
 
     bar = tqdm(total=cfg.max_steps, initial=step, desc="train", unit="step", disable=not progress or rank != 0, file=sys.stderr)
     model.train()
+    if tokens is not None:
+        net.scene_encoder.eval()  # frozen: BatchNorm keeps the statistics the tokens were made with
     start = time.perf_counter()
     try:
         while step < cfg.max_steps:
             idx = rng.integers(0, len(pairs), cfg.batch_scenes)
             batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng).to(device)
+            scene_tokens = None if tokens is None else torch.stack([tokens[pairs.pairs[i].scene_id] for i in idx])
             total, noise, negative = model(batch.points, batch.grasps, batch.text, batch.negatives,
-                                           batch.negative_mask, generator=gen)
+                                           batch.negative_mask, generator=gen, tokens=scene_tokens)
             optim.zero_grad(set_to_none=True)
             total.backward()
             optim.step()
