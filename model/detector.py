@@ -1,0 +1,328 @@
+"""The grasp detector: a checkpoint loaded once, then ``detect(points, prompt)`` per request.
+
+:class:`Detector` is what the CLI (``sample``, ``eval``), the viewer and the REST service call.
+It loads the network (eval mode), its diffusion schedule and the text encoder named by the
+checkpoint once; each :meth:`Detector.detect` encodes the scene (tokens, attention keys/values)
+and the prompt (``t``, and ``t~`` / the named negatives) once and then runs the sampler.
+
+Defaults: DDIM with :data:`DEFAULT_DDIM_STEPS` = 50 steps, w = 0.2, negative guidance on.
+Measured on a 2-core CPU (one torch thread, 64 grasps, NPG; a model trained 200 steps on one
+demo scene, CR on its prompted object, 3 seeds): DDIM-10 CR 0.42 / 0.39 s, DDIM-20 0.41 / 0.44 s,
+DDIM-50 0.40 / 0.54 s, DDIM-100 0.40 / 0.72 s, DDPM-200 0.22 / 1.09 s; about 0.35 s of each is
+the scene encoding. DDIM's quality is flat from 10 steps on for that model, so 50 (the paper's
+fast setting) is the default that costs little over 20 and keeps a margin for well-trained
+models; 20 is the interactive choice (the viewer), ``sampler="ddpm"`` the paper's full setting.
+
+Width convention: checkpoints say in ``config["width"]`` what their 7th coordinate means:
+``"normalized"`` (ours, ``2 w / 0.202 - 1``) or ``"metres"`` (the reference code diffuses the raw
+width; converted official checkpoints). The detector converts the sampled coordinate to metres,
+clamps it to the gripper's range [0, 0.2021] m and returns vectors in *our* normalized
+convention as the canonical log of the returned poses (|omega| <= pi, what the ground truth
+uses), so ``vectors == poses_to_vectors(poses, widths)`` for every checkpoint.
+
+Determinism: one CPU ``torch.Generator`` seeded with ``seed`` drives the farthest-point sampling
+start and every sampler draw, so the same seed gives the same grasps (on the same device).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from model.checkpoint import CheckpointError, load_checkpoint
+from model.diffusion import Cancelled, NegativeMode, Schedule, ddim_timesteps, sample
+from model.errors import InputError
+from model.grasp import MAX_WIDTH, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
+from model.network import LGrasp6DNet
+from model.pointnet2 import SA1
+from model.text_encoder import DIMS, TextEncoder, default_cache_dir, get_text_encoder
+
+DEFAULT_DDIM_STEPS = 50
+WIDTH_CONVENTIONS = ("normalized", "metres")
+SCHEDULES = ("paper", "reference")
+MIN_POINTS = SA1[0]  # the first set-abstraction layer samples this many centroids
+
+
+@dataclass
+class Detection:
+    """Detected grasps: poses ``(n, 4, 4)`` (camera frame), widths ``(n,)`` m, vectors ``(n, 7)`` (ours)."""
+
+    poses: np.ndarray
+    widths: np.ndarray
+    vectors: np.ndarray
+    encode_s: float
+    sample_s: float
+    total_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: arrays as nested lists."""
+        return {
+            "poses": self.poses.tolist(),
+            "widths": self.widths.tolist(),
+            "vectors": self.vectors.tolist(),
+            "encode_s": self.encode_s,
+            "sample_s": self.sample_s,
+            "total_s": self.total_s,
+        }
+
+    def save_npz(self, path: str | os.PathLike) -> Path:
+        """The ``.npz`` every other command reads grasps from (poses, widths, vectors, timings)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:  # a file object: numpy must not append ".npz" to the name
+            np.savez(
+                fh,
+                poses=self.poses,
+                widths=self.widths,
+                vectors=self.vectors,
+                encode_s=np.float64(self.encode_s),
+                sample_s=np.float64(self.sample_s),
+                total_s=np.float64(self.total_s),
+            )
+        return path
+
+
+@dataclass(frozen=True)
+class Progress:
+    """An intermediate denoising state handed to the callback: ``done`` of ``total`` steps, at step ``t``."""
+
+    done: int
+    total: int
+    t: int
+    poses: np.ndarray
+    widths: np.ndarray
+    vectors: np.ndarray
+
+
+ProgressCallback = Callable[[Progress], "bool | None"]
+
+
+@functools.lru_cache(maxsize=4)
+def _shared_encoder(name: str, device: str, cache_dir: str) -> TextEncoder:
+    """One text encoder per (name, device, cache) in a process: loading MiniLM takes seconds."""
+    return get_text_encoder(name, cache_dir=cache_dir, device=device)
+
+
+def _resolve_device(device: str | torch.device | None) -> torch.device:
+    if device is None:
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise InputError(f"unknown device {device!r} (cpu or cuda)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise InputError("device 'cuda' was asked for but no CUDA GPU is available; use --device cpu")
+    if dev.type not in ("cpu", "cuda"):
+        raise InputError(f"unsupported device {device!r} (cpu or cuda)")
+    return dev
+
+
+def _check_config(path: Path, config: dict[str, Any], encoder_name: str) -> tuple[int, int, str, str]:
+    """The checkpoint config's four fields, checked against each other and the encoder."""
+    try:
+        dim, T, schedule, width = int(config["dim"]), int(config["T"]), str(config["schedule"]), str(config["width"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: checkpoint config lacks a valid {exc} field (dim, T, schedule, width)") from None
+    if schedule not in SCHEDULES:
+        raise CheckpointError(f"{path}: unknown schedule {schedule!r} in the checkpoint config ({'|'.join(SCHEDULES)})")
+    if width not in WIDTH_CONVENTIONS:
+        raise CheckpointError(f"{path}: unknown width convention {width!r} ({'|'.join(WIDTH_CONVENTIONS)})")
+    if T < 1:
+        raise CheckpointError(f"{path}: checkpoint config has T = {T}")
+    if encoder_name not in DIMS:
+        raise CheckpointError(f"{path}: unknown text encoder {encoder_name!r} in the checkpoint")
+    if DIMS[encoder_name] != dim:
+        raise CheckpointError(f"{path}: width {dim} does not match text encoder {encoder_name!r} ({DIMS[encoder_name]}-D)")
+    return dim, T, schedule, width
+
+
+def _check_points(points: Any) -> np.ndarray:
+    if not isinstance(points, (np.ndarray, torch.Tensor)):
+        raise InputError(f"points must be an (N, 6) array, got {type(points).__name__}")
+    arr = np.asarray(points.detach().cpu() if isinstance(points, torch.Tensor) else points)
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise InputError(f"points must be (N, 6) xyz+rgb, got shape {arr.shape}")
+    if arr.shape[0] < MIN_POINTS:
+        raise InputError(f"a scene needs at least {MIN_POINTS} points, got {arr.shape[0]}")
+    if arr.dtype.kind not in "fiu" or not np.isfinite(arr).all():
+        raise InputError("points must be finite numbers")
+    return arr.astype(np.float32)
+
+
+class Detector:
+    """A loaded checkpoint ready to detect grasps; build it with :meth:`from_checkpoint`."""
+
+    def __init__(
+        self,
+        net: LGrasp6DNet,
+        schedule: Schedule,
+        text_encoder: TextEncoder,
+        *,
+        width_convention: str = "normalized",
+        device: torch.device | str = "cpu",
+        checkpoint: str | None = None,
+    ) -> None:
+        if width_convention not in WIDTH_CONVENTIONS:
+            raise InputError(f"unknown width convention {width_convention!r}")
+        if text_encoder.dim != net.dim:
+            raise InputError(f"text encoder {text_encoder.name!r} is {text_encoder.dim}-D, the network {net.dim}-D")
+        self.device = torch.device(device)
+        self.net = net.to(self.device).eval()
+        self.schedule = schedule
+        self.text_encoder = text_encoder
+        self.width_convention = width_convention
+        self.checkpoint = checkpoint
+
+    @classmethod
+    def from_checkpoint(
+        cls,
+        path: str | os.PathLike,
+        device: str | torch.device | None = "cpu",
+        text_encoder: TextEncoder | None = None,
+    ) -> Detector:
+        """Load ``path``; the text encoder is the checkpoint's (cached on disk), or ``text_encoder`` if given.
+
+        ``device=None`` picks CUDA when available. A given encoder must be the one the checkpoint
+        was trained with; any problem is one :class:`~model.errors.LGrasp6DError` line.
+        """
+        path = Path(path)
+        dev = _resolve_device(device)
+        payload = load_checkpoint(path, text_encoder=None if text_encoder is None else text_encoder.name)
+        name = payload["text_encoder"]
+        dim, T, schedule_name, width = _check_config(path, payload["config"], name)
+        net = LGrasp6DNet(dim)
+        try:
+            net.load_state_dict(payload["model"], strict=True)
+        except (RuntimeError, KeyError, TypeError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise CheckpointError(f"{path}: weights do not fit LGrasp6DNet({dim}) ({first[:200]})") from None
+        if text_encoder is None:
+            text_encoder = _shared_encoder(name, str(dev), str(default_cache_dir()))
+        elif text_encoder.dim != dim:
+            raise CheckpointError(f"{path}: the given text encoder is {text_encoder.dim}-D, the checkpoint {dim}-D")
+        schedule = Schedule.linear(T, convention=schedule_name)
+        return cls(net, schedule, text_encoder, width_convention=width, device=dev, checkpoint=str(path))
+
+    # -- conversions ------------------------------------------------------------------------------
+    def _to_grasps(self, g: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sampled vectors in the checkpoint's convention -> (poses, widths m, our vectors)."""
+        g = g.detach().to("cpu", torch.float64).numpy()
+        metres = g[:, 6] if self.width_convention == "metres" else denormalize_width(g[:, 6])
+        widths = np.clip(metres, 0.0, MAX_WIDTH)
+        poses, _ = vectors_to_poses(np.concatenate([g[:, :6], normalize_width(widths)[:, None]], 1))
+        return poses, widths, poses_to_vectors(poses, widths)  # canonical log: |omega| <= pi
+
+    def check_request(self, prompt: Any, n: int, sampler: str, steps: int | None, every: int = 1) -> int:
+        """Validate a request's arguments (one-line InputError); return the number of sampler steps."""
+        if not isinstance(prompt, str) or not prompt.strip():
+            raise InputError("the prompt is empty: name the object to grasp, e.g. 'grasp the blue mug'")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InputError(f"number of grasps must be an integer >= 1, got {n!r}")
+        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+            raise InputError(f"callback interval must be an integer >= 1, got {every!r}")
+        T = self.schedule.T
+        if sampler == "ddpm":
+            if steps not in (None, T):
+                raise InputError(f"DDPM runs all {T} steps (got --steps {steps}); use the DDIM sampler for fewer")
+            return T
+        if sampler == "ddim":
+            steps = DEFAULT_DDIM_STEPS if steps is None else steps
+            if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= steps <= T:
+                raise InputError(f"DDIM steps must be in 1..{T}, got {steps}")
+            return len(ddim_timesteps(T, int(steps)))
+        raise InputError(f"unknown sampler {sampler!r} (ddpm|ddim)")
+
+    # -- detection --------------------------------------------------------------------------------
+    def detect(
+        self,
+        points: np.ndarray,
+        prompt: str,
+        *,
+        n: int = 64,
+        sampler: Literal["ddpm", "ddim"] = "ddim",
+        steps: int | None = None,
+        w: float = 0.2,
+        npg: bool = True,
+        negatives: Sequence[str] = (),
+        negative_mode: NegativeMode = "learned",
+        seed: int = 0,
+        callback: ProgressCallback | None = None,
+        every: int = 1,
+        cancel: threading.Event | None = None,
+    ) -> Detection:
+        """Detect ``n`` grasps of the object ``prompt`` names in ``points`` ``(N, 6)`` (xyz m, rgb 0..1).
+
+        ``steps``: DDIM 1..T (default :data:`DEFAULT_DDIM_STEPS`), DDPM only T. ``negatives``
+        are prompts *not* to grasp, used by ``negative_mode`` ``"user"`` (instead of the learned
+        ``t~``) or ``"both"`` (averaged with it); see :mod:`model.diffusion`. ``callback``
+        receives a :class:`Progress` every ``every`` steps (and after the last); returning False
+        or setting ``cancel`` raises :class:`~model.diffusion.Cancelled`.
+        """
+        start = time.perf_counter()
+        total_steps = self.check_request(prompt, n, sampler, steps, every)
+        steps = None if sampler == "ddpm" else total_steps
+        pts = _check_points(points)
+        if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not math.isfinite(w):
+            raise InputError(f"guidance scale w must be a finite number, got {w!r}")
+        negatives = list(negatives)
+        if any(not isinstance(p, str) or not p.strip() for p in negatives):
+            raise InputError("a negative prompt is empty")
+        if negative_mode not in ("learned", "user", "both"):
+            raise InputError(f"unknown negative mode {negative_mode!r} (learned|user|both)")
+        if negatives and not npg:
+            raise InputError("negative prompts need negative guidance; drop --no-npg")
+        if negatives and negative_mode == "learned":
+            raise InputError("negative prompts are unused with negative mode 'learned'; use 'user' or 'both'")
+        if not negatives and npg and negative_mode in ("user", "both"):
+            raise InputError(f"negative mode {negative_mode!r} needs at least one negative prompt")
+        if cancel is not None and cancel.is_set():
+            raise Cancelled("detection cancelled")
+
+        generator = torch.Generator(device="cpu").manual_seed(int(seed))
+        with torch.inference_mode():
+            embeddings = self.text_encoder.encode([prompt.strip(), *[p.strip() for p in negatives]])
+            text = embeddings[0].to(self.device)
+            users = embeddings[1:].to(self.device) if negatives else None
+            context = self.net.encode_scene(torch.from_numpy(pts).to(self.device).unsqueeze(0), generator=generator)
+            if self.device.type == "cuda":
+                torch.cuda.synchronize(self.device)
+            encoded = time.perf_counter()
+
+            step_callback = None
+            if callback is not None:
+
+                def step_callback(done: int, t: int, g: torch.Tensor) -> bool | None:
+                    poses, widths, vectors = self._to_grasps(g)
+                    return callback(Progress(done, total_steps, t, poses, widths, vectors))
+
+            g = sample(
+                self.net,
+                self.schedule,
+                context,
+                text,
+                int(n),
+                sampler=sampler,
+                steps=steps,
+                w=float(w),
+                npg=npg,
+                negative_mode=negative_mode,
+                user_negatives=users,
+                generator=generator,
+                callback=step_callback,
+                every=int(every),
+                cancel=cancel,
+            )
+            poses, widths, vectors = self._to_grasps(g)
+        end = time.perf_counter()
+        return Detection(poses, widths, vectors, encoded - start, end - encoded, end - start)
+

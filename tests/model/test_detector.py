@@ -1,0 +1,154 @@
+"""The Detector: loading, determinism, shapes, callback, cancel, guidance variants, input errors."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from model.checkpoint import CheckpointError, save_checkpoint
+from model.detector import Detection, Detector, Progress, _shared_encoder
+from model.diffusion import Cancelled
+from model.errors import InputError, LGrasp6DError
+from model.ga6d_io import Dataset
+from model.grasp import normalize_width, poses_to_vectors
+from model.network import LGrasp6DNet
+from model.text_encoder import TextEncoder
+
+REPO = Path(__file__).resolve().parents[2]
+PROMPT = "Take the blue mug"
+FAST = dict(n=8, steps=5)
+
+
+def tiny_checkpoint(path: Path, dim: int = 384, encoder: str = "minilm", width: str = "normalized", seed: int = 0) -> Path:
+    """An untrained checkpoint with random weights, in the trainer's config schema."""
+    torch.manual_seed(seed)
+    config = {"dim": dim, "T": 200, "schedule": "paper", "width": width}
+    return save_checkpoint(path, LGrasp6DNet(dim).state_dict(), config, encoder)
+
+
+@pytest.fixture(scope="module")
+def detector(tmp_path_factory) -> Detector:
+    cache = tmp_path_factory.getbasetemp() / "text-cache"
+    ckpt = tiny_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny.pt")
+    return Detector.from_checkpoint(ckpt, text_encoder=_shared_encoder("minilm", "cpu", str(cache)))
+
+
+@pytest.fixture(scope="module")
+def points() -> np.ndarray:
+    ds = Dataset(REPO / "scenes")
+    return ds.load_points(ds.scene_ids()[0])
+
+
+@pytest.fixture(scope="module")
+def base(detector, points) -> Detection:
+    return detector.detect(points, PROMPT, seed=0, **FAST)
+
+
+def test_shapes_and_round_trip(base):
+    assert base.poses.shape == (8, 4, 4) and base.widths.shape == (8,) and base.vectors.shape == (8, 7)
+    assert np.all((base.widths >= 0) & (base.widths <= 0.2021))
+    np.testing.assert_allclose(poses_to_vectors(base.poses, base.widths), base.vectors, atol=1e-6)
+    assert base.encode_s > 0 and base.sample_s > 0 and base.total_s >= base.encode_s + base.sample_s - 1e-6
+
+
+def test_same_seed_same_grasps_other_seed_differs(detector, points, base):
+    again = detector.detect(points, PROMPT, seed=0, **FAST)
+    np.testing.assert_array_equal(again.vectors, base.vectors)
+    other = detector.detect(points, PROMPT, seed=1, **FAST)
+    assert not np.allclose(other.vectors, base.vectors)
+
+
+def test_npg_and_negative_modes_change_the_grasps(detector, points, base):
+    plain = detector.detect(points, PROMPT, seed=0, npg=False, **FAST)
+    user = detector.detect(points, PROMPT, seed=0, negatives=["Pick the pink bowl"], negative_mode="user", **FAST)
+    assert not np.allclose(plain.vectors, base.vectors)
+    assert not np.allclose(user.vectors, base.vectors)
+
+
+def test_callback_every_k_and_cancel(detector, points):
+    seen: list[Progress] = []
+    detector.detect(points, PROMPT, n=4, steps=6, every=2, callback=seen.append)
+    assert [p.done for p in seen] == [2, 4, 6] and all(p.total == 6 for p in seen)
+    assert seen[-1].t == 0 and seen[0].poses.shape == (4, 4, 4) and seen[0].widths.shape == (4,)
+
+    cancel = threading.Event()
+    calls = []
+
+    def stop_after_first(progress: Progress) -> None:
+        calls.append(progress.done)
+        cancel.set()
+
+    with pytest.raises(Cancelled):
+        detector.detect(points, PROMPT, n=4, steps=6, callback=stop_after_first, cancel=cancel)
+    assert calls == [1]
+    with pytest.raises(Cancelled):
+        detector.detect(points, PROMPT, n=4, steps=6, callback=lambda p: False)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(prompt="  "), "prompt is empty"),
+        (dict(steps=0), "DDIM steps must be in 1..200"),
+        (dict(steps=201), "DDIM steps must be in 1..200"),
+        (dict(sampler="ddpm", steps=50), "DDPM runs all 200 steps"),
+        (dict(sampler="euler"), "unknown sampler"),
+        (dict(n=0), "number of grasps"),
+        (dict(every=0), "callback interval"),
+        (dict(points=np.zeros((8192, 3))), "(N, 6)"),
+        (dict(points=np.zeros((100, 6))), "at least 2048 points"),
+        (dict(points=np.full((8192, 6), np.nan)), "finite"),
+        (dict(points=[[0.0] * 6]), "array"),
+        (dict(negatives=["the bowl"]), "unused with negative mode 'learned'"),
+        (dict(negative_mode="user"), "needs at least one negative"),
+        (dict(negatives=["the bowl"], negative_mode="both", npg=False), "need negative guidance"),
+        (dict(negative_mode="nope"), "unknown negative mode"),
+    ],
+)
+def test_bad_input_is_one_line_error(detector, points, kwargs, message):
+    kwargs = {"points": points, "prompt": PROMPT, "n": 4, "steps": 2, **kwargs}
+    with pytest.raises(InputError) as err:
+        detector.detect(kwargs.pop("points"), kwargs.pop("prompt"), **kwargs)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+class FakeClip(TextEncoder):
+    """A 512-D stand-in for CLIP (deterministic per prompt) so 'clip' checkpoints run in tests."""
+
+    name, dim = "clip", 512
+
+    def _encode(self, prompts):
+        return torch.stack([torch.randn(512, generator=torch.Generator().manual_seed(len(p))) for p in prompts])
+
+
+def test_metres_width_convention(tmp_path, points):
+    det = Detector.from_checkpoint(tiny_checkpoint(tmp_path / "m.pt", 512, "clip", "metres"), text_encoder=FakeClip())
+    assert det.width_convention == "metres"
+    g = torch.zeros(3, 7)
+    g[:, 6] = torch.tensor([0.05, -0.1, 0.5])
+    _, widths, vectors = det._to_grasps(g)
+    np.testing.assert_allclose(widths, [0.05, 0.0, 0.2021])
+    np.testing.assert_allclose(vectors[:, 6], normalize_width(widths))
+    assert det.detect(points, PROMPT, n=2, steps=2).vectors.shape == (2, 7)
+
+
+def test_checkpoint_errors(tmp_path, detector):
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        Detector.from_checkpoint(bad, text_encoder=detector.text_encoder)
+    clip = tiny_checkpoint(tmp_path / "clip.pt", 512, "clip")
+    with pytest.raises(CheckpointError, match="trained with text encoder 'clip'"):
+        Detector.from_checkpoint(clip, text_encoder=detector.text_encoder)
+    wrong = tmp_path / "wrong.pt"
+    save_checkpoint(wrong, LGrasp6DNet(384).state_dict(), {"dim": 512, "T": 200, "schedule": "paper", "width": "normalized"}, "clip")
+    with pytest.raises(CheckpointError, match="weights do not fit"):
+        Detector.from_checkpoint(wrong, text_encoder=FakeClip())
+    odd = tmp_path / "odd.pt"
+    save_checkpoint(odd, {}, {"dim": 384, "T": 200, "schedule": "cosine", "width": "normalized"}, "minilm")
+    with pytest.raises(LGrasp6DError, match="unknown schedule"):
+        Detector.from_checkpoint(odd, text_encoder=detector.text_encoder)
