@@ -20,7 +20,6 @@ from __future__ import annotations
 import io
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +29,8 @@ from PIL import Image
 
 from model import safe_pickle
 from model.errors import DatasetError, LGrasp6DError
-from model.ga6d_io import Grasps, validate_grasps, validate_prompts
+from model.atomic import write_atomic
+from model.ga6d_io import Grasps, check_scene_id, validate_grasps, validate_prompts
 from model.npy import dumps_npy, loads_npy
 
 FOLDERS = ("image", "depth", "mask", "grasp_label_positive", "prompt", "truth_6d")
@@ -39,22 +39,7 @@ _OBJ = re.compile(r"^(?P<scene>.+)_(?P<obj>\d+)(?P<ext>\.npy|\.pt|)$")
 
 
 def _atomic_write(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def _check_id(scene_id: str) -> None:
-    if not scene_id or "/" in scene_id or "\\" in scene_id or scene_id.startswith(".") or re.search(r"_\d+$", scene_id):
-        raise LGrasp6DError(f"invalid scene id {scene_id!r} (no slashes, no leading dot, no trailing _<digits>)")
+    return write_atomic(path, lambda fh: fh.write(data))
 
 
 # ----------------------------------------------------------------------------- writing
@@ -62,7 +47,7 @@ def _check_id(scene_id: str) -> None:
 
 def write_image(root: str | os.PathLike, scene_id: str, rgb: np.ndarray) -> Path:
     """``image/{scene}.jpg`` from an (H, W, 3) uint8 array (deterministic bytes)."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     buf = io.BytesIO()
     Image.fromarray(np.asarray(rgb, np.uint8), "RGB").save(buf, format="JPEG", quality=JPEG_QUALITY)
     return _atomic_write(Path(root) / "image" / f"{scene_id}.jpg", buf.getvalue())
@@ -70,19 +55,19 @@ def write_image(root: str | os.PathLike, scene_id: str, rgb: np.ndarray) -> Path
 
 def write_depth(root: str | os.PathLike, scene_id: str, depth: np.ndarray) -> Path:
     """``depth/{scene}.npy``: float32 (H, W) metres."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     return _atomic_write(Path(root) / "depth" / f"{scene_id}.npy", dumps_npy(np.asarray(depth, np.float32)))
 
 
 def write_mask(root: str | os.PathLike, scene_id: str, obj: int, mask: np.ndarray) -> Path:
     """``mask/{scene}_{i}.npy``: bool (H, W)."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     return _atomic_write(Path(root) / "mask" / f"{scene_id}_{int(obj)}.npy", dumps_npy(np.asarray(mask, bool)))
 
 
 def write_rects(root: str | os.PathLike, scene_id: str, obj: int, rows: np.ndarray) -> Path:
     """``grasp_label_positive/{scene}_{i}.pt``: float32 (N, 6) ``[quality, x, y, w, h, theta_deg]``."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     rows = np.asarray(rows, np.float32).reshape(-1, 6)
     buf = io.BytesIO()
     torch.save(torch.from_numpy(rows.copy()), buf)
@@ -91,14 +76,14 @@ def write_rects(root: str | os.PathLike, scene_id: str, obj: int, rows: np.ndarr
 
 def write_prompts(root: str | os.PathLike, scene_id: str, prompts: list[str]) -> Path:
     """``prompt/{scene}.pkl``: pickle of list[str]."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     data = safe_pickle.dumps(validate_prompts(list(prompts), scene_id))
     return _atomic_write(Path(root) / "prompt" / f"{scene_id}.pkl", data)
 
 
 def write_truth(root: str | os.PathLike, scene_id: str, obj: int, poses: np.ndarray, widths: np.ndarray) -> Path:
     """``truth_6d/{scene}_{i}``: the 6-DoF grasps behind the rectangles, in the ``grasp/`` pickle format."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     path = Path(root) / "truth_6d" / f"{scene_id}_{int(obj)}"
     g = validate_grasps((np.ascontiguousarray(poses, np.float64), np.ascontiguousarray(widths, np.float64)), str(path))
     return _atomic_write(path, safe_pickle.dumps((g.poses, g.widths)))

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import os
 import pickle
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from model.atomic import write_atomic
 from model.errors import LGrasp6DError
 
 FORMAT = "lgrasp6d-checkpoint/1"
@@ -36,7 +36,6 @@ def save_checkpoint(
 ) -> Path:
     """Write a checkpoint atomically (temp file in the same folder, fsync, rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": FORMAT,
         "config": dict(config),
@@ -45,16 +44,7 @@ def save_checkpoint(
         "model": {k: v.detach().cpu() for k, v in model_state.items()},
         "extra": dict(extra or {}),
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda fh: torch.save(payload, fh))
     return path
 
 

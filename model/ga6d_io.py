@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -26,6 +25,7 @@ from typing import Iterator, NamedTuple
 import numpy as np
 
 from model import safe_pickle
+from model.atomic import write_atomic
 from model.errors import DatasetError, LGrasp6DError
 from model.grasp import MAX_WIDTH
 from model.npy import dumps_npy, loads_npy
@@ -409,24 +409,10 @@ class Dataset:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    """Write via a temp file in the same folder and rename, so a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_atomic(path, lambda fh: fh.write(data))
 
 
-def _check_id(scene_id: str) -> None:
+def check_scene_id(scene_id: str) -> None:
     """Ids must be plain file names, and must not end in ``_<digits>`` (``{scene}_{i}`` would misparse)."""
     if not scene_id or "/" in scene_id or "\\" in scene_id or scene_id.startswith(".") or re.search(r"_\d+$", scene_id):
         raise LGrasp6DError(f"invalid scene id {scene_id!r} (a plain name, not ending in _<digits>)")
@@ -434,7 +420,7 @@ def _check_id(scene_id: str) -> None:
 
 def write_points(root: str | os.PathLike, scene_id: str, points: np.ndarray) -> Path:
     """Write ``pc/{scene}.npy`` (float64 (N, 6))."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     path = Path(root) / "pc" / f"{scene_id}.npy"
     arr = validate_points(np.ascontiguousarray(points, dtype=np.float64), str(path))
     _atomic_write(path, dumps_npy(arr))
@@ -443,7 +429,7 @@ def write_points(root: str | os.PathLike, scene_id: str, points: np.ndarray) -> 
 
 def write_mask(root: str | os.PathLike, scene_id: str, obj: int, mask: np.ndarray) -> Path:
     """Write ``pc_mask/{scene}_{i}.npy`` (uint8 (N,))."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     path = Path(root) / "pc_mask" / f"{scene_id}_{int(obj)}.npy"
     arr = np.asarray(mask)
     validate_mask(arr, str(path))
@@ -453,7 +439,7 @@ def write_mask(root: str | os.PathLike, scene_id: str, obj: int, mask: np.ndarra
 
 def write_grasps(root: str | os.PathLike, scene_id: str, obj: int, poses: np.ndarray, widths: np.ndarray) -> Path:
     """Write ``grasp/{scene}_{i}`` (pickle of (Rts float64 (M, 4, 4), ws float64 (M,)))."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     path = Path(root) / "grasp" / f"{scene_id}_{int(obj)}"
     grasps = validate_grasps(
         (np.ascontiguousarray(poses, dtype=np.float64), np.ascontiguousarray(widths, dtype=np.float64)), str(path)
@@ -464,7 +450,7 @@ def write_grasps(root: str | os.PathLike, scene_id: str, obj: int, poses: np.nda
 
 def write_prompts(root: str | os.PathLike, scene_id: str, prompts: list[str]) -> Path:
     """Write ``grasp_prompt/{scene}.pkl`` (pickle of list[str])."""
-    _check_id(scene_id)
+    check_scene_id(scene_id)
     path = Path(root) / "grasp_prompt" / f"{scene_id}.pkl"
     _atomic_write(path, safe_pickle.dumps(validate_prompts(list(prompts), str(path))))
     return path

@@ -101,6 +101,9 @@ def test_complete_tiny_scene_round_trips(tmp_path):
     np.testing.assert_array_equal(back.grasps[0].poses, scene.grasps[0].poses)
     assert back.prompts == scene.prompts
     assert not [p for p in tmp_path.rglob("*.tmp")]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "pc" / "s-1.npy").stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 def _plant(root, kind, name, data):
