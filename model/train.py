@@ -61,7 +61,7 @@ class TrainConfig:
     out: str
     text_encoder: str = "minilm"
     max_steps: int = 20000
-    batch_scenes: int = 8
+    batch_scenes: int = 4
     grasps_per_scene: int = 16
     lr: float = 1e-3
     weight_decay: float = 1e-4
