@@ -17,6 +17,7 @@ COMMANDS: dict[str, str] = {
     "sample": "detect grasps for a prompt in one scene",
     "eval": "evaluate a checkpoint: CR, EMD, CFR, IT, target and confusion rates",
     "convert-checkpoint": "convert a checkpoint of the reference implementation into ours",
+    "tables": "the model card's evaluation tables (main, sampling steps, guidance scale, fine-grained)",
 }
 
 

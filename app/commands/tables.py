@@ -1,0 +1,45 @@
+"""``lgrasp6d tables --checkpoint CKPT --data DIR [--split all] [--max-pairs K] [--out FILE.md]``: the model card's tables."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from app.commands.sample import resolve_checkpoint
+from model.atomic import write_atomic
+from model.detector import Detector
+from model.ga6d_io import Dataset
+from model.report_tables import markdown, run_all
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--checkpoint", default=None, help="checkpoint (default: the shipped one)")
+    parser.add_argument("--data", required=True, help="a held-out Grasp-Anything-6D folder (e.g. lgrasp6d synth --seed 2)")
+    parser.add_argument("--split", choices=("test", "train", "all"), default="all", help="pairs to use (default all: the folder is held out)")
+    parser.add_argument("--max-pairs", type=int, default=None, metavar="K", help="first K scene-prompt pairs only")
+    parser.add_argument("--only", action="append", choices=("main", "steps", "w", "fine"), help="just these tables (repeatable)")
+    parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    parser.add_argument("--out", help="write the Markdown tables here (and FILE.json beside it)")
+
+
+def run(args: argparse.Namespace) -> int:
+    detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
+    dataset = Dataset(args.data)
+
+    def show(run, res):
+        print(f"[{run.table}] {run.label}: " + json.dumps({k: res.get(k) for k in ("cr", "emd", "cfr", "it_s", "target_rate", "confusion_rate", "pairs")}),
+              file=sys.stderr, flush=True)
+
+    results = run_all(detector, dataset, args.split, args.max_pairs, set(args.only or []) or None, on_result=show)
+    text = markdown(results)
+    print(text)
+    if args.out:
+        out = Path(args.out)
+        write_atomic(out, lambda fh: fh.write(text.encode()))
+        payload = [{"table": r.table, "label": r.label, **res} for r, res in results]
+        for p in payload:
+            p.pop("per_pair", None)
+        write_atomic(out.with_suffix(".json"), lambda fh: fh.write(json.dumps(payload, indent=1).encode()))
+    return 0

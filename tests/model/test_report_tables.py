@@ -1,0 +1,32 @@
+from pathlib import Path
+
+from app.cli import main
+from model.checkpoint import save_checkpoint
+from model.network import LGrasp6DNet
+from model.report_tables import markdown, runs
+
+SCENES = Path(__file__).resolve().parents[2] / "scenes"
+
+
+def test_every_table_the_card_needs_is_configured():
+    labels = {(r.table, r.label) for r in runs()}
+    assert {t for t, _ in labels} == {"main", "steps", "w", "fine"}
+    assert {r.w for r in runs() if r.table == "w"} == {0.1, 0.2, 0.5, 1.0, 2.0}
+    assert [(r.sampler, r.steps) for r in runs() if r.table == "steps"] == [("ddim", 10), ("ddim", 20), ("ddim", 50), ("ddim", 100), ("ddpm", None)]
+    fine = [r for r in runs() if r.table == "fine"]
+    assert {(r.npg, r.seed) for r in fine} == {(True, 0), (False, 0), (True, 1), (False, 1)} and all(r.fine_grained for r in fine)
+
+
+def test_markdown_marks_missing_metrics():
+    run = runs()[0]
+    text = markdown([(run, {"cr": 0.5, "emd": 0.4, "cfr": None, "it_s": 0.3, "target_rate": 0.7, "confusion_rate": 0.1, "pairs": 3})])
+    assert "| LGrasp6D, NPG w = 0.2 (DDIM-20) | 0.5000 | 0.4000 | — | 0.3000 | 0.7000 | 0.1000 | 3 |" in text
+
+
+def test_cli_writes_markdown_and_json(tmp_path, capsys):
+    ckpt = save_checkpoint(tmp_path / "c.pt", LGrasp6DNet(384).state_dict(),
+                           {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}, "minilm")
+    out = tmp_path / "tables.md"
+    assert main(["tables", "--checkpoint", str(ckpt), "--data", str(SCENES), "--max-pairs", "1", "--only", "main", "--out", str(out)]) == 0
+    assert "### Main table" in out.read_text() and out.with_suffix(".json").is_file()
+    assert "without NPG" in capsys.readouterr().out
