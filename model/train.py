@@ -138,7 +138,8 @@ def _frozen_tokens(net: LGrasp6DNet, pairs: PairDataset, device: torch.device, s
     net.scene_encoder.eval()
     net.scene_encoder.requires_grad_(False)
     out = {}
-    for k, sid in enumerate(dict.fromkeys(p.scene_id for p in pairs.pairs)):
+    ids = list(dict.fromkeys(p.scene_id for p in pairs.pairs))
+    for sid in tqdm(ids, desc="encode scenes", unit="scene", disable=len(ids) < 20 or not sys.stderr.isatty(), file=sys.stderr):
         points = torch.from_numpy(pairs.points(sid)).unsqueeze(0).to(device)
         out[sid] = net.scene_encoder(points, fps_start=0)[0]
     return out
