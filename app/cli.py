@@ -18,6 +18,8 @@ COMMANDS: dict[str, str] = {
     "eval": "evaluate a checkpoint: CR, EMD, CFR, IT, target and confusion rates",
     "convert-checkpoint": "convert a checkpoint of the reference implementation into ours",
     "tables": "the model card's evaluation tables (main, sampling steps, guidance scale, fine-grained)",
+    "analyze-npg": "t-SNE of grasps sampled per object with and without negative prompt guidance",
+    "render": "render a scene's points and gripper markers (camera and side view) to a PNG",
 }
 
 
