@@ -75,6 +75,7 @@ class TrainConfig:
     device: str = "cpu"
     max_scenes: int | None = None
     freeze_encoder: bool = False
+    clip_grad: float = 1.0
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
@@ -208,8 +209,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
             scene_tokens = None if tokens is None else torch.stack([tokens[pairs.pairs[i].scene_id] for i in idx])
             total, noise, negative = model(batch.points, batch.grasps, batch.text, batch.negatives,
                                            batch.negative_mask, generator=gen, tokens=scene_tokens)
+            if not torch.isfinite(total):
+                raise LGrasp6DError(f"step {step + 1}: the loss is not finite; lower --lr or keep --clip-grad on "
+                                    f"and --resume from {ckpt_path}")
             optim.zero_grad(set_to_none=True)
             total.backward()
+            if cfg.clip_grad > 0:  # without it a 1e-3 Adam run collapsed to eps = 0 after ~3,000 steps
+                torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.clip_grad)
             optim.step()
             step += 1
             bar.update()

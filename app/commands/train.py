@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--split", default=d.split, choices=["train", "all"], help="train on the 80%% split (default) or on everything")
     parser.add_argument("--max-scenes", type=int, default=None, help="use only the first K scenes of the split")
     parser.add_argument("--device", default=d.device, choices=["cpu", "cuda"])
+    parser.add_argument("--clip-grad", type=float, default=d.clip_grad,
+                        help="clip the gradient norm to this (default 1.0; 0 turns it off)")
     parser.add_argument("--freeze-encoder", action="store_true",
                         help="freeze the scene encoder and encode each scene once (fast CPU training of the denoiser)")
     parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
@@ -35,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         batch_scenes=args.batch_scenes, grasps_per_scene=args.grasps_per_scene, lr=args.lr,
         weight_decay=args.weight_decay, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
         seed=args.seed, split=args.split, device=args.device, max_scenes=args.max_scenes,
-        freeze_encoder=args.freeze_encoder,
+        freeze_encoder=args.freeze_encoder, clip_grad=args.clip_grad,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")
