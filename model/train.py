@@ -76,6 +76,7 @@ class TrainConfig:
     max_scenes: int | None = None
     freeze_encoder: bool = False
     clip_grad: float = 1.0
+    token_views: int = 4
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
@@ -130,26 +131,29 @@ def _plot(log_path: Path, png: Path) -> None:
 
 
 @torch.no_grad()
-def _frozen_tokens(net: LGrasp6DNet, pairs: PairDataset, device: torch.device, seed: int) -> dict[str, torch.Tensor]:
-    """Freeze the scene encoder (eval mode, no gradient) and encode every training scene once.
+def _frozen_tokens(net: LGrasp6DNet, pairs: PairDataset, device: torch.device, seed: int, views: int) -> dict[str, torch.Tensor]:
+    """Freeze the scene encoder (eval mode, no gradient) and encode every training scene ``views`` times.
 
     The paper froze its encoder after 100 epochs; with it frozen, each step costs only the
-    denoiser, which is what makes CPU training practical.
+    denoiser, which is what makes CPU training practical. Farthest-point sampling starts at a
+    random point, at inference too, so each scene is cached under several random starts and a
+    step picks one: the denoiser never learns one fixed set of centroids.
     """
     net.scene_encoder.eval()
     net.scene_encoder.requires_grad_(False)
+    gen = torch.Generator().manual_seed(seed)
     out = {}
     ids = list(dict.fromkeys(p.scene_id for p in pairs.pairs))
     for sid in tqdm(ids, desc="encode scenes", unit="scene", disable=len(ids) < 20 or not sys.stderr.isatty(), file=sys.stderr):
-        points = torch.from_numpy(pairs.points(sid)).unsqueeze(0).to(device)
-        out[sid] = net.scene_encoder(points, fps_start=0)[0]
+        points = torch.from_numpy(pairs.points(sid)).unsqueeze(0).to(device).expand(views, -1, -1)
+        out[sid] = net.scene_encoder(points, generator=gen)  # (views, 128, D)
     return out
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path:
     """Run (or continue) training; returns the path of the final checkpoint."""
-    if cfg.max_steps < 1 or cfg.batch_scenes < 1 or cfg.grasps_per_scene < 1:
-        raise LGrasp6DError("--max-steps, --batch-scenes and --grasps-per-scene must be at least 1")
+    if min(cfg.max_steps, cfg.batch_scenes, cfg.grasps_per_scene, cfg.token_views) < 1:
+        raise LGrasp6DError("--max-steps, --batch-scenes, --grasps-per-scene and --token-views must be at least 1")
     rank, world = _distributed()
     device = _device(cfg.device, rank)
     out = Path(cfg.out)
@@ -180,7 +184,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
         step = state["step"]
     elif resume:
         raise LGrasp6DError(f"--resume: no checkpoint at {ckpt_path}")
-    tokens = _frozen_tokens(net, pairs, device, cfg.seed) if cfg.freeze_encoder else None
+    tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views) if cfg.freeze_encoder else None
     objective = Objective(net, schedule, cfg.p_uncond)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
     if rank == 0:
@@ -206,7 +210,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
         while step < cfg.max_steps:
             idx = rng.integers(0, len(pairs), cfg.batch_scenes)
             batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng).to(device)
-            scene_tokens = None if tokens is None else torch.stack([tokens[pairs.pairs[i].scene_id] for i in idx])
+            scene_tokens = None
+            if tokens is not None:
+                view = rng.integers(0, cfg.token_views, len(idx))
+                scene_tokens = torch.stack([tokens[pairs.pairs[i].scene_id][v] for i, v in zip(idx, view)])
             total, noise, negative = model(batch.points, batch.grasps, batch.text, batch.negatives,
                                            batch.negative_mask, generator=gen, tokens=scene_tokens)
             if not torch.isfinite(total):

@@ -18,7 +18,7 @@ SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 def _coverage(net, scene, text, gt):
     net.eval()
-    ctx = net.encode_scene(torch.from_numpy(scene.points).float()[None], fps_start=0)
+    ctx = net.encode_scene(torch.from_numpy(scene.points).float()[None], generator=torch.Generator().manual_seed(123))
     g = sample(net, Schedule.linear(200), ctx, text, 64, sampler="ddim", steps=50, npg=False,
                generator=torch.Generator().manual_seed(0))
     return coverage_rate(gt, g.numpy()), ctx
