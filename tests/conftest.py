@@ -39,3 +39,25 @@ def sample_points(samples_root):
 
     ds = Dataset(samples_root)
     return [ds.load_points(s) for s in ds.scene_ids() if ds.files(s).pc]
+
+
+@pytest.fixture(autouse=True)
+def text_cache(tmp_path_factory, monkeypatch):
+    """Prompt embeddings go to a per-session temp cache, never to the user's ~/.cache."""
+    from model.text_encoder import CACHE_ENV
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path_factory.getbasetemp() / "text-cache"))
+
+
+@pytest.fixture(scope="session")
+def ckpt(tmp_path_factory) -> Path:
+    """A tiny random-weight MiniLM checkpoint in the current format, for exercising the tools."""
+    import torch
+
+    from model.checkpoint import save_checkpoint
+    from model.network import LGrasp6DNet
+
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    config = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}
+    return save_checkpoint(path, LGrasp6DNet(384).state_dict(), config, "minilm")

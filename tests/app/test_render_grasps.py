@@ -10,35 +10,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from PIL import Image
 
 from app import cli
 from app.render_grasps import STATUS_STYLE, grasp_status, image_size, marker_segments, render_grasps, save_png
-from model.checkpoint import save_checkpoint
 from model.errors import InputError
 from model.ga6d_io import Dataset
 from model.gripper import gripper_mesh
-from model.network import LGrasp6DNet
-from model.text_encoder import CACHE_ENV
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"
 SCENE = "synth-0-000001"
 
 
-@pytest.fixture(scope="module")
-def ckpt(tmp_path_factory) -> Path:
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
-    config = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}
-    return save_checkpoint(path, LGrasp6DNet(384).state_dict(), config, "minilm")
-
-
-@pytest.fixture(autouse=True)
-def text_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv(CACHE_ENV, str(tmp_path_factory.getbasetemp() / "text-cache"))
-    monkeypatch.setitem(cli.COMMANDS, "render", "render a scene's points with gripper markers to a PNG")
 
 
 @pytest.fixture(scope="module")

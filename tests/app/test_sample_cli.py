@@ -6,30 +6,16 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
-import torch
 
 from app.cli import main
 from app.commands import sample as sample_cmd
 from model.checkpoint import save_checkpoint
 from model.network import LGrasp6DNet
-from model.text_encoder import CACHE_ENV
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"
 
 
-@pytest.fixture(scope="module")
-def ckpt(tmp_path_factory) -> Path:
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
-    config = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}
-    return save_checkpoint(path, LGrasp6DNet(384).state_dict(), config, "minilm")
-
-
-@pytest.fixture(autouse=True)
-def text_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv(CACHE_ENV, str(tmp_path_factory.getbasetemp() / "text-cache"))
 
 
 def scene_id() -> str:

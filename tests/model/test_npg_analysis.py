@@ -7,19 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from PIL import Image
 
 from app import cli
 from app.commands.analyze_npg import PANEL_PX, draw_figure, figure_size_px
-from model.checkpoint import save_checkpoint
 from model.detector import Detector
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.metrics import confusion_rate, target_rate
-from model.network import LGrasp6DNet
 from model.npg_analysis import SETTINGS, embed_tsne, format_counts, landing_counts, sample_npg_sets
-from model.text_encoder import CACHE_ENV
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"
@@ -27,18 +23,6 @@ SCENE = "synth-0-000001"  # three prompted objects with masks
 N = 20
 
 
-@pytest.fixture(scope="module")
-def ckpt(tmp_path_factory) -> Path:
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
-    config = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}
-    return save_checkpoint(path, LGrasp6DNet(384).state_dict(), config, "minilm")
-
-
-@pytest.fixture(autouse=True)
-def text_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv(CACHE_ENV, str(tmp_path_factory.getbasetemp() / "text-cache"))
-    monkeypatch.setitem(cli.COMMANDS, "analyze-npg", "t-SNE of grasps with and without negative prompt guidance")
 
 
 @pytest.fixture(scope="module")
