@@ -179,9 +179,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
             raise CheckpointError(f"{ckpt_path}: width {state['config'].get('dim')} does not match encoder {cfg.text_encoder}")
         net.load_state_dict(state["model"])
         optim.load_state_dict(state["extra"]["optimizer"])
-        rng.bit_generator.state = state["extra"]["numpy_rng"][rank] if world > 1 else state["extra"]["numpy_rng"][0]
-        gen.set_state(state["extra"]["torch_rng"])
         step = state["step"]
+        if world == 1:  # a single process continues exactly where it stopped
+            rng.bit_generator.state = state["extra"]["numpy_rng"][0]
+            gen.set_state(state["extra"]["torch_rng"])
+        else:  # only rank 0's streams are saved: every rank starts fresh, distinct streams from (seed, rank, step)
+            rng = np.random.default_rng([cfg.seed, rank, step])
+            gen.manual_seed((cfg.seed * 1000 + rank) * 1_000_003 + step)
     elif resume:
         raise LGrasp6DError(f"--resume: no checkpoint at {ckpt_path}")
     tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views) if cfg.freeze_encoder else None
