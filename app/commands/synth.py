@@ -6,7 +6,8 @@ import argparse
 import os
 import sys
 
-from annotate.synth import synthesize
+from annotate.synth import scene_id, synthesize
+from model.ga6d_io import Dataset
 from model.errors import LGrasp6DError
 
 
@@ -23,9 +24,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
 
+def _warn_about_other_scenes(out: str, scenes: int, seed: int) -> None:
+    """Scenes already in ``out`` that this run will not rewrite are left alone, but the user should know."""
+    try:
+        existing = Dataset(out).scene_ids()
+    except LGrasp6DError:
+        return  # no dataset there yet
+    ours = {scene_id(seed, i) for i in range(scenes)}
+    other = [s for s in existing if s not in ours]
+    if other:
+        print(f"lgrasp6d synth: warning: {len(other)} scene(s) already in {out} are not part of this run and stay as they are "
+              f"(e.g. {other[0]}); use an empty --out for a clean dataset", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise LGrasp6DError(f"--out {args.out} exists and is not a folder")
+    _warn_about_other_scenes(args.out, args.scenes, args.seed)
     report = synthesize(
         args.out, args.scenes, args.seed, workers=args.workers, with_2d=args.grasp_anything_2d,
         progress=not args.quiet and sys.stderr.isatty(),

@@ -92,3 +92,15 @@ def test_2d_layout_and_truth_follow_the_lift_convention(synth_root):
     errors = np.concatenate(errors)
     assert len(errors) > 50
     assert np.mean(errors < 0.005) >= 0.95
+
+
+def test_scenes_of_another_run_in_out_are_kept_and_reported(tmp_path, capsys):
+    import numpy as np
+
+    from model.ga6d_io import write_points
+
+    write_points(tmp_path, "my-own-scene", np.zeros((8, 6)))
+    assert main(["synth", "--out", str(tmp_path), "--scenes", "1", "--seed", "3", "--quiet"]) == 0
+    assert "1 scene(s) already in" in capsys.readouterr().err
+    assert (tmp_path / "pc" / "my-own-scene.npy").is_file()
+    assert Dataset(tmp_path).scene_ids() == ["my-own-scene", scene_id(3, 0)]
