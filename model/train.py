@@ -26,6 +26,7 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
+from model.atomic import write_atomic
 from model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from model.diffusion import Schedule, training_loss
 from model.errors import LGrasp6DError
@@ -124,10 +125,8 @@ def _plot(log_path: Path, png: Path) -> None:
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    tmp = png.with_suffix(".tmp.png")
-    fig.savefig(tmp)
+    write_atomic(png, lambda fh: fig.savefig(fh, format="png"))
     plt.close(fig)
-    os.replace(tmp, png)
 
 
 @torch.no_grad()
@@ -213,7 +212,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
     try:
         while step < cfg.max_steps:
             idx = rng.integers(0, len(pairs), cfg.batch_scenes)
-            batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng).to(device)
+            batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng, with_points=tokens is None).to(device)
             scene_tokens = None
             if tokens is not None:
                 view = rng.integers(0, cfg.token_views, len(idx))

@@ -98,10 +98,18 @@ class PairDataset:
         grasps_per_pair: int,
         embed: Callable[[list[str]], torch.Tensor],
         rng: np.random.Generator,
+        with_points: bool = True,
     ) -> Batch:
-        """Collate pairs: K grasps drawn (with replacement when an object has fewer) per pair."""
+        """Collate pairs: K grasps drawn (with replacement when an object has fewer) per pair.
+
+        ``with_points=False`` leaves ``points`` empty ``(B, 0, 6)``: a frozen encoder's cached tokens
+        stand in for them, so the clouds need not be copied every step.
+        """
         pairs = [self.pairs[i] for i in indices]
-        points = torch.from_numpy(np.stack([self._points[p.scene_id] for p in pairs]))
+        if with_points:
+            points = torch.from_numpy(np.stack([self._points[p.scene_id] for p in pairs]))
+        else:
+            points = torch.empty(len(pairs), 0, 6)
         grasps = torch.from_numpy(
             np.stack([p.grasps[rng.choice(len(p.grasps), grasps_per_pair, replace=len(p.grasps) < grasps_per_pair)] for p in pairs])
         )
