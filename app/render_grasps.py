@@ -28,7 +28,8 @@ from PIL import Image, ImageDraw, ImageFont
 
 from model.atomic import write_atomic
 from model.errors import InputError
-from model.gripper import FINGER_TIP, HALF_SPAN, REFERENCE_WIDTH, STEM_TOP, gripper_collides, points_in_closing_volume
+from model.gripper import FINGER_TIP, HALF_SPAN, REFERENCE_WIDTH, STEM_TOP, gripper_collides
+from model.metrics import grasp_landing
 
 PANEL_W, PANEL_H = 640, 480
 HEADER_PX, FOOTER_PX = 26, 44  # the footer holds two legend rows
@@ -95,10 +96,7 @@ def grasp_status(
     masks = masks or {}
     if target is None or target not in masks:
         return ["collides" if c else "free" for c in collides]
-    inside = points_in_closing_volume(points, poses, widths)
-    on_target = inside[:, np.asarray(masks[target], bool)].any(1)
-    others = [np.asarray(m, bool) for i, m in masks.items() if i != target]
-    on_other = inside[:, np.logical_or.reduce(others)].any(1) if others else np.zeros(len(poses), bool)
+    on_target, on_other = grasp_landing(points, masks, target, poses, widths)
     out = []
     for t, o, c in zip(on_target, on_other, collides):
         out.append(("target-collides" if c else "target") if t else ("other" if o else "none"))

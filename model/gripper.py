@@ -84,7 +84,8 @@ def _plane_model() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(normals), d_a - slope * a, slope
 
 
-def _check(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def check_geometry(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validated float64 ``points (P, 3)`` (colours dropped), ``poses (M, 4, 4)``, ``widths (M,)``; InputError otherwise."""
     points = np.asarray(points, dtype=np.float64)
     poses = np.asarray(poses, dtype=np.float64)
     widths = np.asarray(widths, dtype=np.float64).reshape(-1)
@@ -128,7 +129,7 @@ def points_in_gripper(
     ``rule="reference"`` equals ``gripper_mesh(w, pose).contains(points)`` (odd prism count);
     ``rule="union"`` is inside any prism.
     """
-    points, poses, widths = _check(points, poses, widths)
+    points, poses, widths = check_geometry(points, poses, widths)
     out = np.zeros((poses.shape[0], points.shape[0]), dtype=bool)
     if out.size == 0:
         return out
@@ -154,7 +155,7 @@ def gripper_collides(
 
 def points_in_closing_volume(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
     """``(M, P)`` bool: points in the box between the fingers, |x| < 0.071 s, 0.1155 < z < 0.196, |y| < 0.01."""
-    points, poses, widths = _check(points, poses, widths)
+    points, poses, widths = check_geometry(points, poses, widths)
     out = np.zeros((poses.shape[0], points.shape[0]), dtype=bool)
     if out.size == 0:
         return out

@@ -8,12 +8,14 @@ number computed from nothing would be silently wrong.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
 from model.errors import InputError
-from model.gripper import points_in_closing_volume, points_in_gripper
+from model.gripper import check_geometry, points_in_closing_volume, points_in_gripper
 
 
 def _vectors(name: str, arr: np.ndarray) -> np.ndarray:
@@ -28,19 +30,15 @@ def _vectors(name: str, arr: np.ndarray) -> np.ndarray:
 
 
 def _geometry(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    points = np.asarray(points, dtype=np.float64)
-    poses = np.asarray(poses, dtype=np.float64)
-    widths = np.asarray(widths, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] not in (3, 6) or points.shape[0] == 0:
-        raise InputError(f"points must be a non-empty (P, 3) or (P, 6) array, got shape {points.shape}")
-    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or poses.shape[0] == 0:
-        raise InputError(f"poses must be a non-empty (M, 4, 4) array, got shape {poses.shape}")
-    if widths.shape != (poses.shape[0],):
-        raise InputError(f"widths must be ({poses.shape[0]},), got shape {widths.shape}")
-    for name, arr in (("points", points), ("poses", poses), ("widths", widths)):
-        if not np.isfinite(arr).all():
-            raise InputError(f"{name} contains NaN or inf")
-    return points[:, :3], poses, widths
+    """The gripper tests' validation, plus what a rate needs: something to count, widths exactly (M,)."""
+    points, poses, checked_widths = check_geometry(points, poses, widths)
+    if points.shape[0] == 0:
+        raise InputError("points must be non-empty")
+    if poses.shape[0] == 0:
+        raise InputError("poses must be non-empty")
+    if np.shape(widths) != (poses.shape[0],):
+        raise InputError(f"widths must be ({poses.shape[0]},), got shape {np.shape(widths)}")
+    return points, poses, checked_widths
 
 
 def _mask(name: str, mask: np.ndarray, n_points: int) -> np.ndarray:
@@ -90,8 +88,21 @@ def confusion_rate(
         raise InputError(f"masks must be (K, P) with K > 0, got shape {masks.shape}")
     if not 0 <= int(target) < masks.shape[0]:
         raise InputError(f"target {target} is not an object index in 0..{masks.shape[0] - 1}")
-    inside = points_in_closing_volume(points, poses, widths)
-    hits = inside.astype(np.float32) @ masks.T.astype(np.float32) > 0  # (M, K): grasp m holds points of object k
-    on_target = hits[:, int(target)]
-    on_other = np.delete(hits, int(target), axis=1).any(axis=1)
-    return float((on_other & ~on_target).mean())
+    _, on_other_only = grasp_landing(points, dict(enumerate(masks)), int(target), poses, widths)
+    return float(on_other_only.mean())
+
+
+def grasp_landing(
+    points: np.ndarray, masks: Mapping[int, np.ndarray], target: int, poses: np.ndarray, widths: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per grasp ``(M,)`` bool: its closing volume holds the target's points; it holds other objects' points only.
+
+    ``masks`` maps object index -> ``(P,)`` mask and must hold ``target``; every other entry is an
+    "other" object. The building block of the target and confusion rates, per grasp.
+    """
+    inside = points_in_closing_volume(points, poses, widths)  # (M, P)
+    on_target = inside[:, np.asarray(masks[target], bool)].any(1)
+    others = [np.asarray(m, bool) for i, m in masks.items() if i != target]
+    if not others:
+        return on_target, np.zeros_like(on_target)
+    return on_target, inside[:, np.logical_or.reduce(others)].any(1) & ~on_target

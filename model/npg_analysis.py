@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from model.errors import InputError, LGrasp6DError
-from model.gripper import points_in_closing_volume
+from model.metrics import grasp_landing
 
 SETTINGS = ("without NPG", "with NPG")  # panel order: left, right
 OUTCOMES = ("target", "other", "none")
@@ -96,11 +96,7 @@ def landing_counts(points: np.ndarray, masks: dict[int, np.ndarray], target: int
     """
     if target not in masks:
         raise InputError(f"object {target} has no mask")
-    inside = points_in_closing_volume(points, poses, widths)  # (M, P)
-    on_target = inside[:, np.asarray(masks[target], bool)].any(1)
-    others = [np.asarray(m, bool) for i, m in masks.items() if i != target]
-    other_mask = np.logical_or.reduce(others) if others else np.zeros(inside.shape[1], bool)
-    on_other = inside[:, other_mask].any(1) & ~on_target
+    on_target, on_other = grasp_landing(points, masks, target, poses, widths)
     n_target, n_other = int(on_target.sum()), int(on_other.sum())
     return {"target": n_target, "other": n_other, "none": int(len(poses) - n_target - n_other)}
 
