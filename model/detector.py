@@ -63,6 +63,7 @@ class Detection:
     encode_s: float
     sample_s: float
     total_s: float
+    negative: np.ndarray | None = None  # the learned t~ (D,) this detection steered away from, when used
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: arrays as nested lists."""
@@ -297,6 +298,9 @@ class Detector:
             if self.device.type == "cuda":
                 torch.cuda.synchronize(self.device)
             encoded = time.perf_counter()
+            negative = None
+            if npg and negative_mode in ("learned", "both"):
+                negative = self.net.negative_embedding(context, text.reshape(1, -1))[0].float().cpu().numpy()
 
             step_callback = None
             if callback is not None:
@@ -324,5 +328,5 @@ class Detector:
             )
             poses, widths, vectors = self._to_grasps(g)
         end = time.perf_counter()
-        return Detection(poses, widths, vectors, encoded - start, end - encoded, end - start)
+        return Detection(poses, widths, vectors, encoded - start, end - encoded, end - start, negative)
 

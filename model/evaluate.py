@@ -27,7 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 from model.detector import Detector
-from model.ga6d_io import Dataset
+from model.ga6d_io import Dataset, Grasps
 from model.grasp import poses_to_vectors
 from model.metrics import collision_free_rate, confusion_rate, coverage_rate, earth_movers_distance, target_rate
 from model.train_data import Split, split_ids
@@ -98,23 +98,57 @@ class EvalResult:
         return {**self.metrics, "pairs": self.pairs, "pairs_per_metric": dict(self.pairs_per_metric), "skipped_scenes": dict(self.skipped_scenes)}
 
 
+def detection_metrics(
+    points: np.ndarray,
+    poses: np.ndarray,
+    widths: np.ndarray,
+    vectors: np.ndarray,
+    *,
+    gt: Grasps | None = None,
+    masks: dict[int, np.ndarray] | None = None,
+    target: int | None = None,
+    n_objects: int | None = None,
+    it_s: float | None = None,
+) -> dict[str, float]:
+    """The metrics (keys of :data:`METRICS`) whose inputs exist for one detection of object ``target``.
+
+    CFR always; CR and EMD with ground truth ``gt``; target rate with the target's mask; confusion
+    rate when ``masks`` holds every one of the scene's ``n_objects`` objects.
+    """
+    out: dict[str, float] = {} if it_s is None else {"it_s": it_s}
+    out["cfr"] = collision_free_rate(points, poses, widths)
+    if gt is not None and len(gt.widths):
+        truth = poses_to_vectors(gt.poses, gt.widths)
+        out["cr"] = coverage_rate(truth, vectors)
+        out["emd"] = earth_movers_distance(truth, vectors)
+    masks = masks or {}
+    if target is not None and target in masks:
+        out["target_rate"] = target_rate(points, masks[target], poses, widths)
+        if n_objects is not None and all(j in masks for j in range(n_objects)):
+            stacked = np.stack([masks[j] for j in range(n_objects)])
+            out["confusion_rate"] = confusion_rate(points, stacked, target, poses, widths)
+    return out
+
+
 def pair_metrics(dataset: Dataset, pair: EvalPair, points: np.ndarray, prompts_n: int, detection) -> dict[str, float]:
     """The metrics whose inputs exist for one pair (keys of :data:`METRICS`)."""
-    out: dict[str, float] = {"it_s": detection.total_s}
-    out["cfr"] = collision_free_rate(points, detection.poses, detection.widths)
-    grasps = dataset.load_grasps(pair.scene_id, pair.obj)
-    if grasps is not None and len(grasps.widths):
-        gt = poses_to_vectors(grasps.poses, grasps.widths)
-        out["cr"] = coverage_rate(gt, detection.vectors)
-        out["emd"] = earth_movers_distance(gt, detection.vectors)
     n_points = points.shape[0]
-    mask = dataset.load_mask(pair.scene_id, pair.obj, n_points)
-    if mask is not None:
-        out["target_rate"] = target_rate(points, mask, detection.poses, detection.widths)
-    masks = [dataset.load_mask(pair.scene_id, j, n_points) for j in range(prompts_n)]
-    if all(m is not None for m in masks):
-        out["confusion_rate"] = confusion_rate(points, np.stack(masks), pair.obj, detection.poses, detection.widths)
-    return out
+    masks = {}
+    for j in range(prompts_n):
+        mask = dataset.load_mask(pair.scene_id, j, n_points)
+        if mask is not None:
+            masks[j] = mask
+    return detection_metrics(
+        points,
+        detection.poses,
+        detection.widths,
+        detection.vectors,
+        gt=dataset.load_grasps(pair.scene_id, pair.obj),
+        masks=masks,
+        target=pair.obj,
+        n_objects=prompts_n,
+        it_s=detection.total_s,
+    )
 
 
 def evaluate(

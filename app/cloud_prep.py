@@ -1,0 +1,108 @@
+"""Turn a user's point cloud into the model's input: camera frame, workspace crop, 8192 points.
+
+Pure functions. Units are metres in the camera frame of the Grasp-Anything-6D convention
+(x right, y down, z forward, away from the sensor); colours are rgb in [0, 1].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from model.errors import InputError
+
+MODEL_POINTS = 8192
+GREY = 0.6
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """An axis-aligned box in the camera frame (metres) that keeps the table and what is on it."""
+
+    lower: tuple[float, float, float] = (-0.6, -0.6, 0.2)
+    upper: tuple[float, float, float] = (0.6, 0.6, 1.5)
+
+    def __post_init__(self) -> None:
+        if len(self.lower) != 3 or len(self.upper) != 3:
+            raise InputError("a workspace box needs three lower and three upper bounds")
+        if not all(np.isfinite(self.lower)) or not all(np.isfinite(self.upper)):
+            raise InputError("workspace bounds must be finite numbers")
+        if any(lo >= hi for lo, hi in zip(self.lower, self.upper)):
+            raise InputError(f"workspace lower bounds {self.lower} must be below the upper ones {self.upper}")
+
+
+def as_xyzrgb(cloud: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` or ``(N, 6)`` -> float64 ``(N, 6)``; missing colours become grey, 0..255 colours are scaled."""
+    arr = np.asarray(cloud)
+    if arr.ndim != 2 or arr.shape[1] not in (3, 6):
+        raise InputError(f"a point cloud must be (N, 3) xyz or (N, 6) xyz+rgb, got shape {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.number):
+        raise InputError(f"a point cloud must hold numbers, got dtype {arr.dtype}")
+    arr = arr.astype(np.float64)
+    finite = np.isfinite(arr).all(1)
+    arr = arr[finite]
+    if arr.shape[1] == 3:
+        arr = np.concatenate([arr, np.full((arr.shape[0], 3), GREY)], 1)
+    elif arr.shape[0] and arr[:, 3:].max() > 1.0:
+        arr[:, 3:] /= 255.0
+    arr[:, 3:] = arr[:, 3:].clip(0.0, 1.0)
+    return arr
+
+
+def crop(points: np.ndarray, workspace: Workspace) -> np.ndarray:
+    """The points of ``(N, 6)`` inside ``workspace``."""
+    xyz = points[:, :3]
+    inside = np.all((xyz >= workspace.lower) & (xyz <= workspace.upper), axis=1)
+    return points[inside]
+
+
+def resample(points: np.ndarray, n: int = MODEL_POINTS, seed: int = 0) -> np.ndarray:
+    """Exactly ``n`` points: a random subset when there are more, repeats when there are fewer (same seed, same set)."""
+    if points.shape[0] == 0:
+        raise InputError("no points are left to resample (is the workspace box around the scene?)")
+    rng = np.random.default_rng(seed)
+    if points.shape[0] >= n:
+        idx = np.sort(rng.choice(points.shape[0], n, replace=False))
+    else:
+        idx = np.concatenate([np.arange(points.shape[0]), rng.choice(points.shape[0], n - points.shape[0])])
+    return points[idx]
+
+
+def prepare(cloud: np.ndarray, workspace: Workspace | None = None, n: int = MODEL_POINTS, seed: int = 0, min_points: int = 512) -> np.ndarray:
+    """A raw cloud -> the model's ``(n, 6)`` input; refuses a crop that leaves fewer than ``min_points``."""
+    points = as_xyzrgb(cloud)
+    if workspace is not None:
+        points = crop(points, workspace)
+    if points.shape[0] < min_points:
+        raise InputError(
+            f"only {points.shape[0]} points are inside the workspace box (at least {min_points} needed); "
+            "widen the box or check that the cloud is in metres in the camera frame (z forward)"
+        )
+    return resample(points, n, seed)
+
+
+def depth_to_points(
+    color: np.ndarray, depth: np.ndarray, fx: float, fy: float, cx: float, cy: float, depth_scale: float
+) -> np.ndarray:
+    """An RGB-D frame -> ``(N, 6)`` camera-frame points of the pixels with depth > 0.
+
+    ``depth`` holds raw values; metres = raw / ``depth_scale`` (1000 for millimetre PNGs).
+    Pinhole model in the OpenCV convention (pixel (u, v) centred at integer coordinates), as
+    RealSense, Azure Kinect and Open3D intrinsics are given.
+    """
+    if depth.ndim != 2:
+        raise InputError(f"a depth image must be one channel, got shape {depth.shape}")
+    if color.shape[:2] != depth.shape:
+        raise InputError(f"colour {color.shape[:2]} and depth {depth.shape} images differ in size")
+    if not (fx > 0 and fy > 0 and depth_scale > 0):
+        raise InputError("fx, fy and depth_scale must be positive")
+    z = depth.astype(np.float64) / float(depth_scale)
+    v, u = np.nonzero(np.isfinite(z) & (z > 0))
+    z = z[v, u]
+    x = (u - cx) * z / fx
+    y = (v - cy) * z / fy
+    rgb = color[v, u, :3].astype(np.float64)
+    if np.issubdtype(color.dtype, np.integer):
+        rgb /= float(np.iinfo(color.dtype).max)
+    return np.concatenate([np.stack([x, y, z], 1), rgb], 1)

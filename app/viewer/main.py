@@ -1,0 +1,129 @@
+"""``lgrasp6d-viewer DATASET_DIR``: serve the viewer for a folder of scenes and print its URL.
+
+The scene list comes from file names (a scene is read when a tab opens it), the checkpoint is
+loaded once and shared, and every browser tab gets its own :class:`~app.viewer.session.ViewerSession`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+
+import viser
+
+from app.scene_sources import SceneSource, open_source
+from app.viewer.session import ViewerSession
+from app.commands.sample import DEFAULT_CHECKPOINT, resolve_checkpoint
+from model.detector import Detector
+from model.errors import LGrasp6DError
+
+log = logging.getLogger("lgrasp6d.viewer")
+
+
+class Viewer:
+    """The server: one source, one detector, one session per connected client."""
+
+    def __init__(
+        self,
+        source: SceneSource,
+        detector: Detector | None,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        detector_error: str | None = None,
+    ) -> None:
+        self.source = source
+        self.detector = detector
+        self.detector_error = detector_error
+        self.compute_lock = threading.Lock()
+        self.sessions: dict[int, ViewerSession] = {}
+        self._sessions_lock = threading.Lock()
+        self.server = viser.ViserServer(host=host, port=port, label="LGrasp6D Studio", verbose=False)
+        self.server.gui.configure_theme(titlebar_content=None, dark_mode=False)
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def url(self) -> str:
+        host = self.server.get_host()
+        return f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{self.port}"
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        try:
+            session = ViewerSession(client, self.source, self.detector, self.compute_lock, detector_error=self.detector_error)
+        except Exception:  # one tab's failure must not stop the server
+            log.exception("building the viewer for client %s", client.client_id)
+            return
+        with self._sessions_lock:
+            self.sessions[client.client_id] = session
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._sessions_lock:
+            session = self.sessions.pop(client.client_id, None)
+        if session is not None:
+            session.cancel()
+
+    def stop(self) -> None:
+        for session in list(self.sessions.values()):
+            session.cancel()
+        self.server.stop()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="lgrasp6d-viewer",
+        description="Browse scenes, type a prompt and watch the grippers land (a viser web app).",
+    )
+    p.add_argument("data", help="a Grasp-Anything-6D folder (or zips), a folder of .ply/.pcd/.npy clouds, or of RGB-D frames")
+    p.add_argument("--checkpoint", help=f"model checkpoint (default: {DEFAULT_CHECKPOINT} when present)")
+    p.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8080, help="port (default 8080; a busy port moves to the next free one)")
+    p.add_argument("--device", choices=("cpu", "cuda"), default=None, help="default: cuda when available, else cpu")
+    return p
+
+
+def load_detector(checkpoint: str | None, device: str | None) -> tuple[Detector | None, str | None]:
+    """The detector, or None and the reason (the viewer still browses scenes without a model)."""
+    try:
+        return Detector.from_checkpoint(resolve_checkpoint(checkpoint), device=device), None
+    except LGrasp6DError as exc:
+        return None, str(exc)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        source = open_source(args.data)
+        ids = source.scene_ids()
+    except LGrasp6DError as exc:
+        print(f"lgrasp6d-viewer: error: {exc}", file=sys.stderr)
+        return 2
+    if not 0 <= args.port <= 65535:
+        print(f"lgrasp6d-viewer: error: port {args.port} is not in 0..65535", file=sys.stderr)
+        return 2
+    detector, why = load_detector(args.checkpoint, args.device)
+    if detector is None:
+        if args.checkpoint:
+            print(f"lgrasp6d-viewer: error: {why}", file=sys.stderr)
+            return 2
+        print(f"lgrasp6d-viewer: warning: no model, browsing only ({why})", file=sys.stderr)
+    viewer = Viewer(source, detector, host=args.host, port=args.port, detector_error=why)
+    print(f"{len(ids)} scenes ({source.kind}) from {source.root}")
+    print(f"LGrasp6D viewer: open {viewer.url()} in a browser (Ctrl+C stops it)", flush=True)
+    try:
+        viewer.server.sleep_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,684 @@
+"""One browser tab's viewer: its GUI, its scene nodes, its prompt state and its detection job.
+
+A :class:`ViewerSession` is built per connected client on that client's own GUI and scene
+(``client.gui`` / ``client.scene``), so tabs never share prompt state. Tests build one on the
+server itself and call the handlers directly (:meth:`load_scene`, :meth:`detect`, :meth:`wait`).
+
+Detection runs on a worker thread so the UI stays responsive. A new request cancels the one in
+flight (the sampler checks a cancel event every step); one compute lock shared by all sessions
+keeps two tabs from fighting over the CPU cores. Denoising states are drawn every few steps, then
+the final grippers are coloured by what they touch and listed best first.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import threading
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import viser
+
+from app import ranking
+from app.cloud_prep import Workspace
+from app.scene_sources import SceneSource, ViewScene
+from app.viewer import glyphs
+from model.detector import Detection, Detector, Progress
+from model.diffusion import Cancelled
+from model.errors import LGrasp6DError
+from model.evaluate import detection_metrics
+from model.gripper import gripper_collides
+from model.metrics import grasp_landing
+
+log = logging.getLogger(__name__)
+
+POINT_SIZE = 0.004
+MAX_LISTED_SCENES = 500
+TOP_LISTED = 10
+MATCH_SIMILARITY = 0.75  # a typed prompt is scored against the scene object whose prompt it is this close to
+HIGHLIGHT = np.array([255, 230, 0], dtype=np.float64)
+OBJECT_PALETTE = np.array(
+    [[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 48], [145, 30, 180], [70, 240, 240], [240, 50, 230], [210, 245, 60]],
+    dtype=np.float64,
+)
+
+
+@dataclass(frozen=True)
+class DetectSettings:
+    """Everything a detection depends on; the same settings and seed give the same grasps."""
+
+    prompt: str
+    n: int = 64
+    sampler: str = "ddim"
+    steps: int = 20
+    seed: int = 0
+    npg: bool = True
+    w: float = 0.2
+    compare: bool = False
+    negatives: tuple[str, ...] = ()
+    negative_mode: str = "learned"
+
+
+@dataclass
+class Result:
+    """A finished detection as shown: grasps, their checks and order, this sample's metrics."""
+
+    settings: DetectSettings
+    detection: Detection
+    checks: ranking.GraspChecks
+    order: np.ndarray
+    support: np.ndarray
+    metrics: dict[str, float] = field(default_factory=dict)
+    target: int | None = None
+    target_similarity: float | None = None
+    negative_nearest: list[tuple[str, float]] = field(default_factory=list)
+    compare: Detection | None = None  # without NPG, same seed, when "compare" is on
+
+    def ranked(self) -> list[dict[str, Any]]:
+        """The grasps best first, JSON-ready: rank, pose, width, label, support."""
+        det = self.detection
+        return [
+            {
+                "rank": r + 1,
+                "index": int(i),
+                "pose": det.poses[i].tolist(),
+                "width": float(det.widths[i]),
+                "vector": det.vectors[i].tolist(),
+                "check": self.checks.label(int(i)),
+                "support": int(self.support[i]),
+            }
+            for r, i in enumerate(self.order)
+        ]
+
+
+@dataclass
+class _Job:
+    settings: DetectSettings
+    scene: ViewScene
+    cancel: threading.Event = field(default_factory=threading.Event)
+    thread: threading.Thread | None = None
+    error: str | None = None
+
+
+def _is_client(target: Any) -> bool:
+    return isinstance(target, viser.ClientHandle)
+
+
+class ViewerSession:
+    """The viewer for one client (or, in tests, for the server itself)."""
+
+    def __init__(
+        self,
+        target: viser.ViserServer | viser.ClientHandle,
+        source: SceneSource,
+        detector: Detector | None,
+        compute_lock: threading.Lock | None = None,
+        *,
+        detector_error: str | None = None,
+        initial_scene: str | None = None,
+    ) -> None:
+        self.target = target
+        self.gui = target.gui
+        self.scene_api = target.scene
+        self.source = source
+        self.detector = detector
+        self.detector_error = detector_error
+        self.compute_lock = compute_lock or threading.Lock()
+        self.scene: ViewScene | None = None
+        self.result: Result | None = None
+        self.selected: int | None = None
+        self.workspace = Workspace()
+        self._state_lock = threading.Lock()
+        self._job: _Job | None = None
+        self._grasp_handles: dict[str, Any] = {}
+        self._ids = source.scene_ids()
+        self._vertices, self._faces = glyphs.marker()
+        self._building = True
+        self._build_gui()
+        self._building = False
+        self.scene_api.set_up_direction("-y")  # the dataset's camera frame: y down, so the table stands upright
+        if self._ids:
+            self.load_scene(initial_scene if initial_scene in self._ids else self._ids[0])
+        else:
+            self._status("This folder holds no scenes.")
+
+    # ------------------------------------------------------------------------------------- GUI
+    def _build_gui(self) -> None:
+        gui = self.gui
+        with gui.add_folder("Scene") as self.scene_folder:
+            self.search = gui.add_text("Search id", initial_value="", hint="filter the scene list by id")
+            self.scene_dropdown = gui.add_dropdown("Scene", self._matching("") or ["(none)"])
+            self.prev_button = gui.add_button("◀ Previous")
+            self.next_button = gui.add_button("Next ▶")
+            self.scene_info = gui.add_markdown("")
+            self.show_masks = gui.add_checkbox("Colour objects", initial_value=False, hint="tint each object's points by its mask")
+            self.object_dropdown = gui.add_dropdown("Object", ["(none)"], hint="highlight an object; its ground truth below")
+            self.show_gt = gui.add_checkbox("Ground-truth grasps", initial_value=False)
+            self.quick_prompts = gui.add_button_group("Scene prompts", ["(none)"], visible=False)
+        with gui.add_folder("Workspace crop", expand_by_default=False, visible=False) as self.crop_folder:
+            self.crop_lower = gui.add_vector3("Lower (m)", initial_value=self.workspace.lower, step=0.05)
+            self.crop_upper = gui.add_vector3("Upper (m)", initial_value=self.workspace.upper, step=0.05)
+            self.crop_apply = gui.add_button("Apply crop")
+        with gui.add_folder("Prompt"):
+            self.prompt = gui.add_text("Prompt", initial_value="", hint="any text; Enter or Detect runs it")
+            self.detect_button = gui.add_button("Detect", color="green", icon=viser.Icon.PLAYER_PLAY)
+            self.cancel_button = gui.add_button("Cancel", disabled=True)
+            self.progress = gui.add_progress_bar(0.0, visible=False)
+            self.n_slider = gui.add_slider("Grasps", min=1, max=256, step=1, initial_value=64)
+            self.sampler = gui.add_dropdown("Sampler", ["ddim", "ddpm"], initial_value="ddim")
+            self.steps = gui.add_slider("DDIM steps", min=1, max=200, step=1, initial_value=20)
+            self.seed = gui.add_number("Seed", initial_value=0, min=0, max=2**31 - 1, step=1)
+            self.npg = gui.add_checkbox("Negative guidance", initial_value=True)
+            self.w = gui.add_slider("w", min=0.0, max=3.0, step=0.05, initial_value=0.2)
+            self.compare = gui.add_checkbox("Compare with / without NPG", initial_value=False)
+            self.negatives = gui.add_text("Avoid (comma-separated)", initial_value="", hint="named negative prompts")
+            self.negative_mode = gui.add_dropdown("Negative", ["learned", "user", "both"], initial_value="learned")
+        with gui.add_folder("Results"):
+            self.readout = gui.add_markdown("")
+            self.grasp_info = gui.add_markdown("")
+            self.grasp_list = gui.add_markdown("")
+            self.export_json = gui.add_button("Export JSON", disabled=True)
+            self.export_npz = gui.add_button("Export NPZ", disabled=True)
+
+        self.search.on_update(lambda _: self._filter_scenes())
+        self.scene_dropdown.on_update(lambda _: self._on_scene_picked())
+        self.prev_button.on_click(lambda _: self.step_scene(-1))
+        self.next_button.on_click(lambda _: self.step_scene(+1))
+        self.show_masks.on_update(lambda _: self._draw_points())
+        self.object_dropdown.on_update(lambda _: self._on_object_picked())
+        self.show_gt.on_update(lambda _: self._draw_ground_truth())
+        self.quick_prompts.on_click(lambda ev: self.use_prompt(ev.target.value))
+        self.crop_apply.on_click(lambda _: self.apply_crop(tuple(self.crop_lower.value), tuple(self.crop_upper.value)))
+        self.prompt.on_update(lambda _: self._on_prompt_edited())
+        self.detect_button.on_click(lambda _: self.detect())
+        self.cancel_button.on_click(lambda _: self.cancel())
+        self.sampler.on_update(lambda _: self._on_sampler())
+        for handle in (self.npg, self.w, self.compare):
+            handle.on_update(lambda _: self._resample())
+        self.export_json.on_click(lambda _: self.export("json"))
+        self.export_npz.on_click(lambda _: self.export("npz"))
+
+    def _matching(self, query: str) -> list[str]:
+        q = query.strip().lower()
+        return [i for i in self._ids if q in i.lower()][:MAX_LISTED_SCENES]
+
+    def _notify(self, title: str, body: str, color: str | None = None) -> None:
+        if _is_client(self.target):
+            self.target.add_notification(title, body, auto_close_seconds=6.0, color=color)
+
+    def _status(self, text: str) -> None:
+        self.scene_info.content = text
+
+    # ----------------------------------------------------------------------------------- scenes
+    def _filter_scenes(self) -> None:
+        matches = self._matching(self.search.value)
+        if not matches:
+            self._status(f"No scene id contains {self.search.value!r}.")
+            return
+        self.scene_dropdown.options = matches
+        if self.scene_dropdown.value != matches[0] and self.scene_dropdown.value not in matches:
+            self.scene_dropdown.value = matches[0]
+
+    def _on_scene_picked(self) -> None:
+        if self._building or self.scene_dropdown.value not in self._ids:
+            return
+        if self.scene is None or self.scene.id != self.scene_dropdown.value:
+            self.load_scene(self.scene_dropdown.value)
+
+    def step_scene(self, delta: int) -> None:
+        """Previous (-1) / next (+1) scene in the full sorted list."""
+        if not self._ids:
+            return
+        current = self._ids.index(self.scene.id) if self.scene is not None and self.scene.id in self._ids else -1
+        self.load_scene(self._ids[(current + delta) % len(self._ids)])
+
+    def load_scene(self, scene_id: str) -> bool:
+        """Open a scene; on a bad file, say so in the panel (and a notification) and keep the last scene."""
+        self.cancel()
+        try:
+            scene = self.source.load(scene_id, self.workspace)
+        except LGrasp6DError as exc:
+            self._status(f"**Could not open `{scene_id}`:** {exc}")
+            self._notify("Scene failed to load", str(exc), color="red")
+            return False
+        except Exception as exc:  # an unexpected file problem must not take the viewer down
+            log.exception("loading scene %s", scene_id)
+            self._status(f"**Could not open `{scene_id}`:** unexpected {type(exc).__name__}: {exc}")
+            self._notify("Scene failed to load", f"{type(exc).__name__}: {exc}", color="red")
+            return False
+        with self._state_lock:
+            self.scene = scene
+            self.result = None
+            self.selected = None
+        if scene_id not in self.scene_dropdown.options:
+            self.scene_dropdown.options = [scene_id, *self._matching(self.search.value)]
+        self._building = True
+        self.scene_dropdown.value = scene_id
+        objects = [f"{i}: {p}" for i, p in enumerate(scene.prompts)] or [f"{i}" for i in sorted(scene.masks)]
+        self.object_dropdown.options = ["(none)", *objects]
+        self.object_dropdown.value = "(none)"
+        self._building = False
+        order = self.quick_prompts.order
+        self.quick_prompts.remove()
+        with self.scene_folder:
+            self.quick_prompts = self.gui.add_button_group(
+                "Scene prompts", scene.prompts or ["(none)"], visible=bool(scene.prompts), order=order
+            )
+        self.quick_prompts.on_click(lambda ev: self.use_prompt(ev.target.value))
+        self.crop_folder.visible = scene.cropped
+        with_gt = sum(len(g.widths) for g in scene.grasps.values())
+        self._status(
+            f"`{scene.id}` · {scene.points.shape[0]} points"
+            + (f" (from {scene.raw_points} raw, cropped)" if scene.cropped else "")
+            + f" · {len(scene.prompts)} prompts · {len(scene.masks)} masks · {with_gt} ground-truth grasps"
+        )
+        self._clear_grasps()
+        self.readout.content = "" if self.detector else f"**No model loaded:** {self.detector_error}"
+        self.grasp_info.content = ""
+        self.grasp_list.content = ""
+        self.export_json.disabled = self.export_npz.disabled = True
+        self._draw_points()
+        self._draw_ground_truth()
+        self._aim_camera()
+        return True
+
+    def apply_crop(self, lower: tuple[float, float, float], upper: tuple[float, float, float]) -> bool:
+        """Re-crop the current user cloud to a new workspace box."""
+        try:
+            workspace = Workspace(tuple(map(float, lower)), tuple(map(float, upper)))
+        except LGrasp6DError as exc:
+            self._status(f"**Bad workspace box:** {exc}")
+            return False
+        previous, self.workspace = self.workspace, workspace
+        if self.scene is not None and not self.load_scene(self.scene.id):
+            self.workspace = previous
+            return False
+        return True
+
+    def _aim_camera(self) -> None:
+        pts = self.scene.points[:, :3]
+        centre = np.median(pts, 0)
+        position = (0.0, float(centre[1]) - 0.35, float(centre[2]) - 0.55)  # behind and above the sensor
+        if _is_client(self.target):
+            cam = self.target.camera
+            cam.up_direction = (0.0, -1.0, 0.0)
+            cam.position = position
+            cam.look_at = tuple(map(float, centre))
+        else:
+            self.target.initial_camera.position = position
+            self.target.initial_camera.look_at = tuple(map(float, centre))
+            self.target.initial_camera.up = (0.0, -1.0, 0.0)
+
+    def _selected_object(self) -> int | None:
+        value = self.object_dropdown.value
+        if value == "(none)":
+            return None
+        return int(value.split(":")[0])
+
+    def _on_object_picked(self) -> None:
+        if self._building:
+            return
+        self._draw_points()
+        self._draw_ground_truth()
+
+    def _draw_points(self) -> None:
+        if self.scene is None:
+            return
+        pts = self.scene.points
+        rgb = pts[:, 3:6] * 255.0
+        if self.show_masks.value:
+            for i, mask in self.scene.masks.items():
+                m = mask.astype(bool)
+                rgb[m] = 0.35 * rgb[m] + 0.65 * OBJECT_PALETTE[i % len(OBJECT_PALETTE)]
+        obj = self._selected_object()
+        if obj is not None and obj in self.scene.masks:
+            m = self.scene.masks[obj].astype(bool)
+            rgb[m] = 0.4 * rgb[m] + 0.6 * HIGHLIGHT
+        self.scene_api.add_point_cloud(
+            "/scene/points",
+            pts[:, :3].astype(np.float32),
+            rgb.clip(0, 255).astype(np.uint8),
+            point_size=POINT_SIZE,
+            point_shape="rounded",
+            precision="float32",
+        )
+
+    def _draw_ground_truth(self) -> None:
+        obj = self._selected_object()
+        name = "/grasps/ground_truth"
+        if self.scene is None or not self.show_gt.value or obj is None or obj not in self.scene.grasps:
+            self.scene_api.remove_by_name(name)
+            return
+        gt = self.scene.grasps[obj]
+        self._put_grasps(name, gt.poses, gt.widths, glyphs.colours(["ground truth"] * len(gt.widths)), clickable=False)
+
+    # ---------------------------------------------------------------------------------- prompts
+    def use_prompt(self, prompt: str) -> None:
+        """A scene prompt was picked: highlight its object and detect."""
+        if self.scene is None or prompt not in self.scene.prompts:
+            return
+        i = self.scene.prompts.index(prompt)
+        self.object_dropdown.value = f"{i}: {prompt}"
+        self.prompt.value = prompt  # fires _on_prompt_edited, which detects
+
+    def _on_prompt_edited(self) -> None:
+        if not self._building and self.prompt.value.strip():
+            self.detect()  # viser sends a text box's value on Enter / blur: that is the "Enter" action
+
+    def _on_sampler(self) -> None:
+        ddpm = self.sampler.value == "ddpm"
+        self.steps.disabled = ddpm
+        self.steps.label = "DDPM steps (all T)" if ddpm else "DDIM steps"
+
+    def _resample(self) -> None:
+        """NPG, w or compare changed: re-run the last prompt with the same seed, if there was one."""
+        if not self._building and (self.result is not None or self._job is not None):
+            self.detect()
+
+    def settings(self) -> DetectSettings:
+        """The current GUI values as one snapshot."""
+        negatives = tuple(p.strip() for p in self.negatives.value.split(",") if p.strip())
+        return DetectSettings(
+            prompt=self.prompt.value.strip(),
+            n=int(self.n_slider.value),
+            sampler=self.sampler.value,
+            steps=int(self.steps.value),
+            seed=int(self.seed.value),
+            npg=bool(self.npg.value),
+            w=float(self.w.value),
+            compare=bool(self.compare.value),
+            negatives=negatives if self.negative_mode.value != "learned" else (),
+            negative_mode=self.negative_mode.value,
+        )
+
+    # -------------------------------------------------------------------------------- detection
+    def detect(self, settings: DetectSettings | None = None) -> bool:
+        """Start a detection (cancelling the one in flight); False with a message when it cannot start."""
+        settings = settings or self.settings()
+        if self.detector is None:
+            self.readout.content = f"**No model loaded:** {self.detector_error}"
+            return False
+        if self.scene is None:
+            self.readout.content = "**Open a scene first.**"
+            return False
+        if not settings.prompt:
+            self.readout.content = "**Type a prompt** (for example one of the scene prompts)."
+            return False
+        try:
+            npg = settings.npg
+            self.detector.check_request(settings.prompt, settings.n, settings.sampler, None if settings.sampler == "ddpm" else settings.steps)
+            if settings.negative_mode != "learned" and not settings.negatives and npg:
+                raise LGrasp6DError(f"negative mode {settings.negative_mode!r} needs at least one prompt in 'Avoid'")
+        except LGrasp6DError as exc:
+            self.readout.content = f"**Cannot detect:** {exc}"
+            return False
+        job = _Job(settings, self.scene)
+        with self._state_lock:
+            if self._job is not None:
+                self._job.cancel.set()
+            self._job = job
+        self.cancel_button.disabled = False
+        self.progress.value, self.progress.visible = 0.0, True
+        job.thread = threading.Thread(target=self._run, args=(job,), name="lgrasp6d-detect", daemon=True)
+        job.thread.start()
+        return True
+
+    def cancel(self) -> None:
+        """Stop the detection in flight, if any."""
+        with self._state_lock:
+            job = self._job
+        if job is not None:
+            job.cancel.set()
+
+    def wait(self, timeout: float = 60.0) -> Result | None:
+        """Block until the current job ends (tests, scripts); the finished result or None."""
+        with self._state_lock:
+            job = self._job
+        if job is not None and job.thread is not None:
+            job.thread.join(timeout)
+        return self.result
+
+    def _current(self, job: _Job) -> bool:
+        return self._job is job and not job.cancel.is_set()
+
+    def _run(self, job: _Job) -> None:
+        s = job.settings
+        try:
+            with self.compute_lock:
+                if not self._current(job):
+                    return
+                total = 1 if s.sampler == "ddpm" else s.steps
+                every = max(1, (200 if s.sampler == "ddpm" else total) // 10)
+
+                def on_step(p: Progress) -> None:
+                    if self._current(job):
+                        self.progress.value = 100.0 * p.done / max(p.total, 1)
+                        self._put_grasps("/grasps/detected", p.poses, p.widths, glyphs.colours(["denoising"] * len(p.widths)), clickable=False)
+
+                kwargs = dict(
+                    n=s.n,
+                    sampler=s.sampler,
+                    steps=None if s.sampler == "ddpm" else s.steps,
+                    w=s.w,
+                    negatives=s.negatives,
+                    negative_mode=s.negative_mode if s.npg else "learned",
+                    seed=s.seed,
+                    cancel=job.cancel,
+                )
+                if not s.npg:
+                    kwargs["negatives"] = ()
+                detection = self.detector.detect(job.scene.points, s.prompt, npg=s.npg, callback=on_step, every=every, **kwargs)
+                compare = None
+                if s.compare:
+                    other = dict(kwargs, negatives=(), negative_mode="learned")
+                    compare = self.detector.detect(job.scene.points, s.prompt, npg=not s.npg, **other)
+                result = self._evaluate(job.scene, s, detection, compare)
+            with self._state_lock:
+                if self._job is not job or job.cancel.is_set():
+                    return
+                self.result = result
+                self.selected = None
+            self._show(result)
+        except Cancelled:
+            return
+        except LGrasp6DError as exc:
+            job.error = str(exc)
+            if self._job is job:
+                self.readout.content = f"**Detection failed:** {exc}"
+        except Exception as exc:  # keep the server up; the user sees what happened
+            log.exception("detection failed")
+            job.error = f"{type(exc).__name__}: {exc}"
+            if self._job is job:
+                self.readout.content = f"**Detection failed** (internal error): {job.error}"
+        finally:
+            if self._job is job:
+                self.progress.visible = False
+                self.cancel_button.disabled = True
+
+    # ------------------------------------------------------------------------------- evaluation
+    def _match_target(self, scene: ViewScene, prompt: str) -> tuple[int | None, float | None]:
+        """The scene object the prompt names: an exact prompt, else the most similar (>= MATCH_SIMILARITY)."""
+        if not scene.prompts:
+            return self._selected_object(), None
+        lowered = [p.strip().lower() for p in scene.prompts]
+        if prompt.lower() in lowered:
+            return lowered.index(prompt.lower()), 1.0
+        emb = self.detector.text_encoder.encode([prompt, *scene.prompts]).numpy()
+        emb /= np.linalg.norm(emb, axis=1, keepdims=True) + 1e-12
+        sims = emb[1:] @ emb[0]
+        best = int(sims.argmax())
+        if sims[best] >= MATCH_SIMILARITY:
+            return best, float(sims[best])
+        return self._selected_object(), None
+
+    def _negative_nearest(self, scene: ViewScene, negative: np.ndarray | None) -> list[tuple[str, float]]:
+        if negative is None or not scene.prompts:
+            return []
+        emb = self.detector.text_encoder.encode(list(scene.prompts)).numpy()
+        emb /= np.linalg.norm(emb, axis=1, keepdims=True) + 1e-12
+        sims = emb @ (negative / (np.linalg.norm(negative) + 1e-12))
+        return sorted(zip(scene.prompts, map(float, sims)), key=lambda kv: -kv[1])
+
+    def _evaluate(self, scene: ViewScene, s: DetectSettings, det: Detection, compare: Detection | None) -> Result:
+        points = scene.points[:, :3]
+        collides = gripper_collides(points, det.poses, det.widths)
+        target, similarity = self._match_target(scene, s.prompt)
+        on_target = on_other = None
+        if target is not None and target in scene.masks:
+            others = {i: m for i, m in scene.masks.items()}
+            on_target, on_other = grasp_landing(points, others, target, det.poses, det.widths)
+        checks = ranking.GraspChecks(collides, on_target, on_other)
+        order, support = ranking.rank(det.vectors, checks)
+        metrics = detection_metrics(
+            points,
+            det.poses,
+            det.widths,
+            det.vectors,
+            gt=scene.grasps.get(target) if target is not None else None,
+            masks=scene.masks,
+            target=target,
+            n_objects=len(scene.prompts) or None,
+        )
+        return Result(s, det, checks, order, support, metrics, target, similarity, self._negative_nearest(scene, det.negative), compare)
+
+    # ---------------------------------------------------------------------------------- drawing
+    def _put_grasps(self, name: str, poses: np.ndarray, widths: np.ndarray, colours: np.ndarray, *, clickable: bool) -> None:
+        wxyz, pos, scales = glyphs.instances(poses, widths)
+        handle = self._grasp_handles.get(name)
+        if handle is not None and not clickable and len(handle.batched_positions) == len(pos):
+            with self.target.atomic():
+                handle.batched_wxyzs, handle.batched_positions, handle.batched_scales, handle.batched_colors = wxyz, pos, scales, colours
+            return
+        handle = self.scene_api.add_batched_meshes_simple(
+            name,
+            self._vertices,
+            self._faces,
+            batched_wxyzs=wxyz,
+            batched_positions=pos,
+            batched_scales=scales,
+            batched_colors=colours,
+            lod="off",
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        self._grasp_handles[name] = handle
+        if clickable:
+            handle.on_click(lambda ev, which=name: self.select_grasp(ev.instance_index, which))
+
+    def _clear_grasps(self) -> None:
+        for name in list(self._grasp_handles):
+            self.scene_api.remove_by_name(name)
+        self._grasp_handles.clear()
+
+    def _show(self, result: Result) -> None:
+        det = result.detection
+        labels = [result.checks.label(i) for i in range(len(det.widths))]
+        self._put_grasps("/grasps/detected", det.poses, det.widths, glyphs.colours(labels), clickable=True)
+        if result.compare is not None:
+            c = result.compare
+            self._put_grasps("/grasps/compare", c.poses, c.widths, glyphs.colours(["compare"] * len(c.widths)), clickable=False)
+        elif "/grasps/compare" in self._grasp_handles:
+            self.scene_api.remove_by_name("/grasps/compare")
+            del self._grasp_handles["/grasps/compare"]
+        self.readout.content = self._readout(result)
+        self.grasp_list.content = self._list(result)
+        self.grasp_info.content = "Click a gripper for its pose, width and checks."
+        self.export_json.disabled = self.export_npz.disabled = False
+
+    def _readout(self, r: Result) -> str:
+        s, det = r.settings, r.detection
+        counts = {k: 0 for k in ("target", "other object", "elsewhere", "free", "collision")}
+        for i in range(len(det.widths)):
+            counts[r.checks.label(i)] += 1
+        guidance = f"NPG w = {s.w:g}" if s.npg else "no NPG"
+        sampler = "DDPM-200" if s.sampler == "ddpm" else f"DDIM-{s.steps}"
+        lines = [
+            f"**{len(det.widths)} grasps** · {sampler} · {guidance} · seed {s.seed}",
+            f"encode {det.encode_s * 1000:.0f} ms · sample {det.sample_s * 1000:.0f} ms · total {det.total_s * 1000:.0f} ms",
+            " · ".join(f"{k}: {v}" for k, v in counts.items() if v),
+        ]
+        if r.target is not None:
+            how = "" if r.target_similarity in (None, 1.0) else f" (prompt similarity {r.target_similarity:.2f})"
+            lines.append(f"scored against object {r.target}{how}")
+        names = {"cr": "CR", "emd": "EMD", "cfr": "CFR", "target_rate": "target", "confusion_rate": "confusion"}
+        lines.append(" · ".join(f"{names[k]} {r.metrics[k]:.3f}" for k in names if k in r.metrics))
+        if r.negative_nearest:
+            prompt, sim = r.negative_nearest[0]
+            lines.append(f"t̃ is nearest to “{prompt}” (cosine {sim:.2f})")
+        if r.compare is not None:
+            lines.append(f"purple: the same seed {'without' if s.npg else 'with'} NPG")
+        return "  \n".join(lines)
+
+    def _list(self, r: Result) -> str:
+        det = r.detection
+        rows = ["| # | check | width mm | support | centre (m) |", "|---|---|---|---|---|"]
+        for rank, i in enumerate(r.order[:TOP_LISTED]):
+            centre = det.poses[i, :3, 3] + det.poses[i, :3, 2] * 0.155
+            rows.append(
+                f"| {rank + 1} | {r.checks.label(int(i))} | {det.widths[i] * 1000:.0f} | {r.support[i]} | "
+                f"{centre[0]:+.3f} {centre[1]:+.3f} {centre[2]:+.3f} |"
+            )
+        return "**Best first**\n\n" + "\n".join(rows)
+
+    def select_grasp(self, index: int | None, which: str = "/grasps/detected") -> str:
+        """Show one detected grasp's pose, width and checks (a click on its gripper)."""
+        r = self.result
+        if r is None or index is None or not 0 <= index < len(r.detection.widths):
+            return ""
+        self.selected = int(index)
+        det = r.detection
+        pose = det.poses[index]
+        rank = int(np.nonzero(r.order == index)[0][0]) + 1
+        rows = "  \n".join("`" + "  ".join(f"{v:+.3f}" for v in row) + "`" for row in pose)
+        text = (
+            f"**Grasp {index}** (rank {rank}) · {r.checks.label(index)} · width {det.widths[index] * 1000:.1f} mm · "
+            f"support {r.support[index]}  \n{rows}"
+        )
+        self.grasp_info.content = text
+        return text
+
+    # ----------------------------------------------------------------------------------- export
+    def export_bytes(self, fmt: str) -> tuple[str, bytes]:
+        """The ranked grasps as ``(filename, bytes)`` in JSON or NPZ (poses, widths, vectors, order, checks)."""
+        r = self.result
+        if r is None:
+            raise LGrasp6DError("nothing to export yet: run a detection first")
+        stem = f"{self.scene.id}-grasps" if self.scene is not None else "grasps"
+        det = r.detection
+        if fmt == "json":
+            payload = {
+                "scene": self.scene.id if self.scene else None,
+                "settings": asdict(r.settings),
+                "frame": "camera (x right, y down, z forward), metres",
+                "metrics": r.metrics,
+                "grasps": r.ranked(),
+            }
+            return f"{stem}.json", json.dumps(payload, indent=1).encode()
+        if fmt == "npz":
+            buf = io.BytesIO()
+            order = r.order
+            np.savez(
+                buf,
+                poses=det.poses[order],
+                widths=det.widths[order],
+                vectors=det.vectors[order],
+                support=r.support[order],
+                checks=np.array([r.checks.label(int(i)) for i in order]),
+            )
+            return f"{stem}.npz", buf.getvalue()
+        raise LGrasp6DError(f"unknown export format {fmt!r} (json or npz)")
+
+    def export(self, fmt: str) -> tuple[str, bytes] | None:
+        """Send the ranked list to the browser as a download."""
+        try:
+            name, data = self.export_bytes(fmt)
+        except LGrasp6DError as exc:
+            self.grasp_info.content = f"**Export failed:** {exc}"
+            return None
+        if _is_client(self.target):
+            self.target.send_file_download(name, data)
+        return name, data
+
