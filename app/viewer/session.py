@@ -39,6 +39,8 @@ POINT_SIZE = 0.004
 MAX_LISTED_SCENES = 500
 TOP_LISTED = 10
 MATCH_SIMILARITY = 0.75  # a typed prompt is scored against the scene object whose prompt it is this close to
+CAMERA_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # x right, z forward -> y, -y (down) -> z
+CAMERA_TO_WORLD_WXYZ = (np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0)
 HIGHLIGHT = np.array([255, 230, 0], dtype=np.float64)
 OBJECT_PALETTE = np.array(
     [[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 48], [145, 30, 180], [70, 240, 240], [240, 50, 230], [210, 245, 60]],
@@ -139,7 +141,8 @@ class ViewerSession:
         self._building = True
         self._build_gui()
         self._building = False
-        self.scene_api.set_up_direction("-y")  # the dataset's camera frame: y down, so the table stands upright
+        # The dataset's camera frame has y down and z forward; the world node turns it z-up for viser.
+        self.scene_api.add_frame("/world", wxyz=CAMERA_TO_WORLD_WXYZ, show_axes=False)
         if self._ids:
             self.load_scene(initial_scene if initial_scene in self._ids else self._ids[0])
         else:
@@ -299,18 +302,13 @@ class ViewerSession:
         return True
 
     def _aim_camera(self) -> None:
-        pts = self.scene.points[:, :3]
-        centre = np.median(pts, 0)
-        position = (0.0, float(centre[1]) - 0.35, float(centre[2]) - 0.55)  # behind and above the sensor
-        if _is_client(self.target):
-            cam = self.target.camera
-            cam.up_direction = (0.0, -1.0, 0.0)
-            cam.position = position
-            cam.look_at = tuple(map(float, centre))
-        else:
-            self.target.initial_camera.position = position
-            self.target.initial_camera.look_at = tuple(map(float, centre))
-            self.target.initial_camera.up = (0.0, -1.0, 0.0)
+        centre = np.median(self.scene.points[:, :3], 0)
+        eye = np.array([0.0, centre[1] - 0.3, 0.0])  # at the sensor, a little above it, looking at the table
+        look_at = tuple(map(float, CAMERA_TO_WORLD @ centre))
+        position = tuple(map(float, CAMERA_TO_WORLD @ eye))
+        camera = self.target.camera if _is_client(self.target) else self.target.initial_camera
+        camera.position = position
+        camera.look_at = look_at
 
     def _selected_object(self) -> int | None:
         value = self.object_dropdown.value
@@ -338,7 +336,7 @@ class ViewerSession:
             m = self.scene.masks[obj].astype(bool)
             rgb[m] = 0.4 * rgb[m] + 0.6 * HIGHLIGHT
         self.scene_api.add_point_cloud(
-            "/scene/points",
+            "/world/points",
             pts[:, :3].astype(np.float32),
             rgb.clip(0, 255).astype(np.uint8),
             point_size=POINT_SIZE,
@@ -348,7 +346,7 @@ class ViewerSession:
 
     def _draw_ground_truth(self) -> None:
         obj = self._selected_object()
-        name = "/grasps/ground_truth"
+        name = "/world/grasps/ground_truth"
         if self.scene is None or not self.show_gt.value or obj is None or obj not in self.scene.grasps:
             self.scene_api.remove_by_name(name)
             return
@@ -456,7 +454,7 @@ class ViewerSession:
                 def on_step(p: Progress) -> None:
                     if self._current(job):
                         self.progress.value = 100.0 * p.done / max(p.total, 1)
-                        self._put_grasps("/grasps/detected", p.poses, p.widths, glyphs.colours(["denoising"] * len(p.widths)), clickable=False)
+                        self._put_grasps("/world/grasps/detected", p.poses, p.widths, glyphs.colours(["denoising"] * len(p.widths)), clickable=False)
 
                 kwargs = dict(
                     n=s.n,
@@ -576,13 +574,13 @@ class ViewerSession:
     def _show(self, result: Result) -> None:
         det = result.detection
         labels = [result.checks.label(i) for i in range(len(det.widths))]
-        self._put_grasps("/grasps/detected", det.poses, det.widths, glyphs.colours(labels), clickable=True)
+        self._put_grasps("/world/grasps/detected", det.poses, det.widths, glyphs.colours(labels), clickable=True)
         if result.compare is not None:
             c = result.compare
-            self._put_grasps("/grasps/compare", c.poses, c.widths, glyphs.colours(["compare"] * len(c.widths)), clickable=False)
-        elif "/grasps/compare" in self._grasp_handles:
-            self.scene_api.remove_by_name("/grasps/compare")
-            del self._grasp_handles["/grasps/compare"]
+            self._put_grasps("/world/grasps/compare", c.poses, c.widths, glyphs.colours(["compare"] * len(c.widths)), clickable=False)
+        elif "/world/grasps/compare" in self._grasp_handles:
+            self.scene_api.remove_by_name("/world/grasps/compare")
+            del self._grasp_handles["/world/grasps/compare"]
         self.readout.content = self._readout(result)
         self.grasp_list.content = self._list(result)
         self.grasp_info.content = "Click a gripper for its pose, width and checks."
@@ -623,7 +621,7 @@ class ViewerSession:
             )
         return "**Best first**\n\n" + "\n".join(rows)
 
-    def select_grasp(self, index: int | None, which: str = "/grasps/detected") -> str:
+    def select_grasp(self, index: int | None, which: str = "/world/grasps/detected") -> str:
         """Show one detected grasp's pose, width and checks (a click on its gripper)."""
         r = self.result
         if r is None or index is None or not 0 <= index < len(r.detection.widths):

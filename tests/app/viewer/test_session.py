@@ -83,7 +83,7 @@ def test_compare_draws_both_sets(session):
     session.compare.value = True
     result = session.wait()
     assert result.compare is not None and result.compare.poses.shape == (8, 4, 4)
-    assert "/grasps/compare" in session._grasp_handles
+    assert "/world/grasps/compare" in session._grasp_handles
 
 
 def test_a_new_request_cancels_the_one_in_flight(session):
