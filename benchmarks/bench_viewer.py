@@ -1,0 +1,87 @@
+"""Viewer latency: prompt typed -> final, checked and ranked grippers in the scene.
+
+Run: ``python benchmarks/bench_viewer.py [--checkpoint CKPT] [--repeats N]``. Uses the shipped
+checkpoint when present (else random weights of the same shape) and a demo scene from
+``scenes/``. The baseline, measured in the same run, is the bare ``Detector.detect`` call the
+viewer wraps (DDIM-20, NPG, 64 grasps: the viewer's defaults); the viewer adds live denoising
+updates every 2 steps, the collision and landing checks, ranking, this sample's metrics and the
+scene update. The budget (DESIGN.md) is 0.5 s from prompt to grippers on screen.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import viser  # noqa: E402
+
+from app.scene_sources import open_source  # noqa: E402
+from app.viewer.session import DetectSettings, ViewerSession  # noqa: E402
+from model.checkpoint import save_checkpoint  # noqa: E402
+from model.detector import Detector  # noqa: E402
+from model.network import LGrasp6DNet  # noqa: E402
+
+BUDGET_S = 0.5
+SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"
+
+
+def _checkpoint(path: str | None) -> tuple[Path, str]:
+    if path:
+        return Path(path), path
+    if SHIPPED.is_file():
+        return SHIPPED, "shipped checkpoint"
+    torch.manual_seed(0)
+    tmp = Path(tempfile.mkdtemp()) / "random.pt"
+    save_checkpoint(tmp, LGrasp6DNet(384).state_dict(), {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}, "minilm")
+    return tmp, "random weights"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint")
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args()
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    path, what = _checkpoint(args.checkpoint)
+    detector = Detector.from_checkpoint(path, device="cpu")
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        session = ViewerSession(server, open_source(ROOT / "scenes"), detector)
+        prompt = session.scene.prompts[0]
+        settings = DetectSettings(prompt=prompt, n=64, steps=20)
+        points = session.scene.points
+        detector.detect(points, prompt, steps=20)  # warm-up (text cache, allocator)
+        session.detect(settings)
+        session.wait()
+
+        bare, viewer = [], []
+        for i in range(args.repeats):
+            t0 = time.perf_counter()
+            detector.detect(points, prompt, n=64, steps=20, seed=i)
+            bare.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            session.detect(DetectSettings(prompt=prompt, n=64, steps=20, seed=i))
+            session.wait()
+            viewer.append(time.perf_counter() - t0)
+    finally:
+        server.stop()
+    b, v = statistics.median(bare), statistics.median(viewer)
+    print(f"\nviewer latency, {what}, scene {session.scene.id}, {torch.get_num_threads()} torch threads, median of {args.repeats}\n")
+    print("| path | seconds | ratio to baseline | budget |")
+    print("|---|---|---|---|")
+    print(f"| baseline: Detector.detect (DDIM-20, NPG, 64 grasps) | {b:.3f} | 1.00 | |")
+    print(f"| viewer: prompt -> final checked, ranked grippers | {v:.3f} | {v / b:.2f} | {BUDGET_S} s {'met' if v <= BUDGET_S else 'MISSED'} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
