@@ -20,6 +20,9 @@ COMMANDS: dict[str, str] = {
     "tables": "the model card's evaluation tables (main, sampling steps, guidance scale, fine-grained)",
     "analyze-npg": "t-SNE of grasps sampled per object with and without negative prompt guidance",
     "render": "render a scene's points and gripper markers (camera and side view) to a PNG",
+    "lift": "lift Grasp-Anything 2D grasps to 6-DoF, filter them and fill the review store",
+    "review": "accept or reject lifted grasps in a review store (what the viewer's Annotate mode does)",
+    "export": "export the accepted grasps as a Grasp-Anything-6D folder with review.json",
 }
 
 

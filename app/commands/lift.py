@@ -1,0 +1,31 @@
+"""``lgrasp6d lift``: lift Grasp-Anything 2D rectangles to 6-DoF grasps, filter them, fill the review store."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from annotate.lift_job import lift_dataset, parse_shard
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--src", required=True, help="Grasp-Anything 2D folder (image/, grasp_label_positive/, mask/, prompt/)")
+    parser.add_argument("--depth", help="depth maps, {scene}.npy in metres or {scene}.png 16-bit millimetres (default SRC/depth)")
+    parser.add_argument("--out", required=True, help="Grasp-Anything-6D folder to write (resumable: finished scenes are skipped)")
+    parser.add_argument("--store", help="review store (default OUT/review.sqlite)")
+    parser.add_argument("--workers", type=int, default=1, help="lifting processes (default 1)")
+    parser.add_argument("--shard", default="0/1", help="I/N: lift only scenes I, I+N, I+2N, ... of the sorted list (default 0/1)")
+
+
+def run(args: argparse.Namespace) -> int:
+    report = lift_dataset(
+        args.src,
+        args.out,
+        depth_dir=args.depth,
+        store_path=args.store,
+        workers=args.workers,
+        shard=parse_shard(args.shard),
+        progress=sys.stderr.isatty(),
+    )
+    print(report.summary())
+    return 1 if report.failed else 0

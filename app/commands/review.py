@@ -1,0 +1,55 @@
+"""``lgrasp6d review``: accept / reject lifted grasps from a script, exactly as the viewer's Annotate mode does."""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import json
+
+from annotate.review_store import ACCEPTED, REJECTED, ReviewError, ReviewStore
+
+
+def _indices(text: str | None) -> list[int]:
+    if not text:
+        return []
+    try:
+        return [int(p) for p in text.split(",") if p.strip()]
+    except ValueError:
+        raise ReviewError(f"grasp indices must be comma-separated integers, got {text!r}") from None
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--store", required=True, help="review store (review.sqlite)")
+    parser.add_argument("--scene", help="scene id")
+    parser.add_argument("--object", type=int, help="object index")
+    parser.add_argument("--accept", help="grasp indices to accept, e.g. 0,3,5")
+    parser.add_argument("--reject", help="grasp indices to reject")
+    parser.add_argument("--undo", action="store_true", help="take back your latest decision")
+    parser.add_argument("--reviewer", default=None, help="who decides (default: the login name)")
+    parser.add_argument("--json", action="store_true", help="print the object's grasps and statuses as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    store = ReviewStore(args.store)
+    reviewer = args.reviewer or getpass.getuser()
+    accept, reject = _indices(args.accept), _indices(args.reject)
+    if set(accept) & set(reject):
+        raise ReviewError(f"grasps {sorted(set(accept) & set(reject))} are both accepted and rejected")
+    if (accept or reject) and (args.scene is None or args.object is None):
+        raise ReviewError("--accept / --reject need --scene and --object")
+    if args.undo:
+        g = store.undo(reviewer, args.scene)
+        print(f"undid {reviewer}'s latest decision: {g.scene} object {g.obj} grasp {g.idx} is now {g.status}")
+    if accept:
+        store.decide(args.scene, args.object, accept, ACCEPTED, reviewer)
+    if reject:
+        store.decide(args.scene, args.object, reject, REJECTED, reviewer)
+    grasps = store.grasps(args.scene, args.object)
+    if args.json:
+        print(json.dumps([{"scene": g.scene, "object": g.obj, "index": g.idx, "status": g.status, "reason": g.reason} for g in grasps]))
+    else:
+        p = store.progress(args.scene)
+        where = f"{args.scene}" if args.scene else "all scenes"
+        print(f"{where}: {p['reviewed']} of {p['total']} grasps reviewed (accepted {p['accepted']}, rejected {p['rejected']}, "
+              f"auto_ok {p['auto_ok']}, auto_rejected {p['auto_rejected']})")
+    return 0
