@@ -33,3 +33,18 @@ def poses_to_vectors(poses: Array, widths: Array) -> Array:
 def vectors_to_poses(vectors: Array) -> tuple[Array, Array]:
     """Grasp vectors ``(..., 7)`` -> (poses ``(..., 4, 4)``, widths ``(...)`` in metres)."""
     return exp_se3(vectors[..., :6]), denormalize_width(vectors[..., 6])
+
+
+def canonical_poses(poses: np.ndarray) -> np.ndarray:
+    """The same physical grasps with the closing axis pointing to camera +x (a 180° turn about the approach axis).
+
+    A parallel-jaw gripper is symmetric under that turn, so each grasp has two poses; the datasets
+    store either at random (about half each, in the real samples too), which makes the rotation
+    vector's z part bimodal and, through ``u = V(ω)⁻¹ t``, the translation part too. Training on
+    one representative per grasp removes that ambiguity; the physical grasps are unchanged.
+    """
+    out = np.array(poses, dtype=np.float64, copy=True)
+    flip = out[..., 0, 0] < 0  # closing axis (column 0) has a negative camera-x component
+    out[flip, :3, 0] *= -1
+    out[flip, :3, 1] *= -1
+    return out

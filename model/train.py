@@ -78,6 +78,7 @@ class TrainConfig:
     freeze_encoder: bool = False
     clip_grad: float = 1.0
     token_views: int = 4
+    canonical_grasps: bool = False
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
@@ -157,7 +158,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
     device = _device(cfg.device, rank)
     out = Path(cfg.out)
     ckpt_path = out / CHECKPOINT_NAME
-    pairs = PairDataset(Dataset(cfg.data), cfg.split, cfg.max_scenes)
+    pairs = PairDataset(Dataset(cfg.data), cfg.split, cfg.max_scenes, canonical=cfg.canonical_grasps)
     encoder = get_text_encoder(cfg.text_encoder)
     prompts = pairs.prompts()
     table = dict(zip(prompts, encoder.encode(prompts)))

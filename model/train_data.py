@@ -16,7 +16,7 @@ import torch
 
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
-from model.grasp import poses_to_vectors
+from model.grasp import canonical_poses, poses_to_vectors
 
 Split = Literal["train", "test", "all"]
 TRAIN_FRACTION = 0.8
@@ -59,9 +59,12 @@ class Batch:
 
 
 class PairDataset:
-    """Every (scene, object) with a prompt, a point cloud and grasps; scenes are held in memory once read."""
+    """Every (scene, object) with a prompt, a point cloud and grasps; scenes are held in memory once read.
 
-    def __init__(self, dataset: Dataset, split: Split = "train", max_scenes: int | None = None) -> None:
+    ``canonical``: train on :func:`model.grasp.canonical_poses` (one pose per symmetric grasp).
+    """
+
+    def __init__(self, dataset: Dataset, split: Split = "train", max_scenes: int | None = None, canonical: bool = False) -> None:
         self.dataset = dataset
         self.pairs: list[Pair] = []
         self._points: dict[str, np.ndarray] = {}
@@ -75,7 +78,8 @@ class PairDataset:
                 if i >= len(scene.prompts) or len(g.widths) == 0:
                     continue
                 others = [p for j, p in enumerate(scene.prompts) if j != i]
-                vectors = poses_to_vectors(g.poses, g.widths).astype(np.float32)
+                poses = canonical_poses(g.poses) if canonical else g.poses
+                vectors = poses_to_vectors(poses, g.widths).astype(np.float32)
                 self.pairs.append(Pair(sid, i, scene.prompts[i], others, vectors))
             self._points[sid] = scene.points.astype(np.float32)
         if not self.pairs:

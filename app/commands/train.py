@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="freeze the scene encoder and encode each scene once (fast CPU training of the denoiser)")
     parser.add_argument("--token-views", type=int, default=d.token_views,
                         help="with --freeze-encoder: encodings per scene under random FPS starts (default 4)")
+    parser.add_argument("--canonical-grasps", action="store_true",
+                        help="train on one pose per symmetric grasp (closing axis towards camera +x)")
     parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
 
 
@@ -40,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         weight_decay=args.weight_decay, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
         seed=args.seed, split=args.split, device=args.device, max_scenes=args.max_scenes,
         freeze_encoder=args.freeze_encoder, clip_grad=args.clip_grad,
-        token_views=args.token_views,
+        token_views=args.token_views, canonical_grasps=args.canonical_grasps,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")
