@@ -61,3 +61,19 @@ def ckpt(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
     config = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}
     return save_checkpoint(path, LGrasp6DNet(384).state_dict(), config, "minilm")
+
+
+# Shared synthetic output: one small run with the 2D layout, made once per session through the CLI.
+N_SCENES = 3
+SEED = 7
+
+
+@pytest.fixture(scope="session")
+def synth_root(tmp_path_factory):
+    """3 scenes (seed 7) with the 2D layout, written by ``lgrasp6d synth --workers 1``."""
+    from app.cli import main as _cli_main
+
+    out = tmp_path_factory.mktemp("synth") / "w1"
+    rc = _cli_main(["synth", "--out", str(out), "--scenes", str(N_SCENES), "--seed", str(SEED), "--workers", "1", "--grasp-anything-2d", "--quiet"])
+    assert rc == 0
+    return out

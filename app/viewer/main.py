@@ -11,8 +11,11 @@ import logging
 import sys
 import threading
 
+from pathlib import Path
+
 import viser
 
+from annotate.review_store import STORE_NAME, ReviewStore
 from app.scene_sources import SceneSource, open_source
 from app.viewer.session import ViewerSession
 from app.commands.sample import DEFAULT_CHECKPOINT, resolve_checkpoint
@@ -33,8 +36,10 @@ class Viewer:
         host: str = "127.0.0.1",
         port: int = 8080,
         detector_error: str | None = None,
+        review_store: ReviewStore | None = None,
     ) -> None:
         self.source = source
+        self.review_store = review_store
         self.detector = detector
         self.detector_error = detector_error
         self.compute_lock = threading.Lock()
@@ -55,7 +60,10 @@ class Viewer:
 
     def _connect(self, client: viser.ClientHandle) -> None:
         try:
-            session = ViewerSession(client, self.source, self.detector, self.compute_lock, detector_error=self.detector_error)
+            session = ViewerSession(
+                client, self.source, self.detector, self.compute_lock,
+                detector_error=self.detector_error, review_store=self.review_store,
+            )
         except Exception:  # one tab's failure must not stop the server
             log.exception("building the viewer for client %s", client.client_id)
             return
@@ -83,6 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help=f"model checkpoint (default: {DEFAULT_CHECKPOINT} when present)")
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; a busy port moves to the next free one)")
+    p.add_argument("--store", help="review store for the Annotate mode (default DATASET/review.sqlite when it exists)")
     p.add_argument("--device", choices=("cpu", "cuda"), default=None, help="default: cuda when available, else cpu")
     return p
 
@@ -107,14 +116,22 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 <= args.port <= 65535:
         print(f"lgrasp6d-viewer: error: port {args.port} is not in 0..65535", file=sys.stderr)
         return 2
+    store = None
+    store_path = Path(args.store) if args.store else Path(args.data) / STORE_NAME
+    if args.store or store_path.is_file():
+        try:
+            store = ReviewStore(store_path)
+        except LGrasp6DError as exc:
+            print(f"lgrasp6d-viewer: error: {exc}", file=sys.stderr)
+            return 2
     detector, why = load_detector(args.checkpoint, args.device)
     if detector is None:
         if args.checkpoint:
             print(f"lgrasp6d-viewer: error: {why}", file=sys.stderr)
             return 2
         print(f"lgrasp6d-viewer: warning: no model, browsing only ({why})", file=sys.stderr)
-    viewer = Viewer(source, detector, host=args.host, port=args.port, detector_error=why)
-    print(f"{len(ids)} scenes ({source.kind}) from {source.root}")
+    viewer = Viewer(source, detector, host=args.host, port=args.port, detector_error=why, review_store=store)
+    print(f"{len(ids)} scenes ({source.kind}) from {source.root}" + (f"; annotating with {store.path}" if store else ""))
     print(f"LGrasp6D viewer: open {viewer.url()} in a browser (Ctrl+C stops it)", flush=True)
     try:
         viewer.server.sleep_forever()

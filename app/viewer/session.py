@@ -25,7 +25,9 @@ import viser
 from app import ranking
 from app.cloud_prep import Workspace
 from app.scene_sources import SceneSource, ViewScene
+from annotate.review_store import ReviewStore
 from app.viewer import glyphs
+from app.viewer.annotate_panel import AnnotatePanel
 from model.detector import Detection, Detector, Progress
 from model.diffusion import Cancelled
 from model.errors import LGrasp6DError
@@ -121,6 +123,7 @@ class ViewerSession:
         *,
         detector_error: str | None = None,
         initial_scene: str | None = None,
+        review_store: ReviewStore | None = None,
     ) -> None:
         self.target = target
         self.gui = target.gui
@@ -141,6 +144,7 @@ class ViewerSession:
         self._building = True
         self._build_gui()
         self._building = False
+        self.annotate = AnnotatePanel(self, review_store) if review_store is not None else None
         # The dataset's camera frame has y down and z forward; the world node turns it z-up for viser.
         self.scene_api.add_frame("/world", wxyz=CAMERA_TO_WORLD_WXYZ, show_axes=False)
         if self._ids:
@@ -286,6 +290,8 @@ class ViewerSession:
         self._draw_points()
         self._draw_ground_truth()
         self._aim_camera()
+        if self.annotate is not None:
+            self.annotate.scene_changed()
         return True
 
     def apply_crop(self, lower: tuple[float, float, float], upper: tuple[float, float, float]) -> bool:
