@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "lift": "lift Grasp-Anything 2D grasps to 6-DoF, filter them and fill the review store",
     "review": "accept or reject lifted grasps in a review store (what the viewer's Annotate mode does)",
     "export": "export the accepted grasps as a Grasp-Anything-6D folder with review.json",
+    "reach": "check which grasps the KUKA iiwa (or your arm) can reach, with IK (pink)",
 }
 
 
