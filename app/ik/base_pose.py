@@ -1,9 +1,10 @@
 """Where the robot stands: the camera's pose in the robot base frame (a hand-eye calibration result).
 
-Stored as JSON ``{"T_base_camera": [[...4 rows...]]}``. The default puts the base beside the
-table: the camera 1.1 m in front of the base and 0.6 m up, looking back at it and 45° down, so the
-middle of a demo scene (0.15 m below, 0.65 m ahead of the camera) sits 0.75 m in front of the
-base at about its height.
+Stored as JSON ``{"T_base_camera": [[...4 rows...]]}``. The default puts the base at the near
+edge of the table with the camera mounted above it: 0.1 m in front of the base, 0.8 m up, looking
+forward (base +x) and 45° down, so the middle of a demo scene (0.15 m below, 0.65 m ahead of the
+camera) sits 0.45 m in front of the base and 0.23 m above it, and grasps that approach from the
+camera side approach away from the base, as an arm reaching over a table does.
 """
 
 from __future__ import annotations
@@ -20,9 +21,9 @@ from model.errors import InputError
 _C = _S = np.sqrt(0.5)
 DEFAULT_T_BASE_CAMERA = np.array(
     [
-        [0.0, _S, -_C, 1.1],  # columns: camera x (image right), y (image down), z (optical axis) in the base frame
-        [1.0, 0.0, 0.0, 0.0],
-        [0.0, -_C, -_S, 0.6],
+        [0.0, -_S, _C, 0.1],  # columns: camera x (image right), y (image down), z (optical axis) in the base frame
+        [-1.0, 0.0, 0.0, 0.0],
+        [0.0, -_C, -_S, 0.8],
         [0.0, 0.0, 0.0, 1.0],
     ]
 )

@@ -15,7 +15,11 @@ from pathlib import Path
 
 import viser
 
+import numpy as np
+
 from annotate.review_store import STORE_NAME, ReviewStore
+from app.ik.base_pose import load_base_pose
+from app.ik.robot import Robot, load_robot
 from app.scene_sources import SceneSource, open_source
 from app.viewer.session import ViewerSession
 from app.commands.sample import DEFAULT_CHECKPOINT, resolve_checkpoint
@@ -37,8 +41,12 @@ class Viewer:
         port: int = 8080,
         detector_error: str | None = None,
         review_store: ReviewStore | None = None,
+        robot: Robot | None = None,
+        T_base_camera: np.ndarray | None = None,
     ) -> None:
         self.source = source
+        self.robot = robot
+        self.T_base_camera = T_base_camera
         self.review_store = review_store
         self.detector = detector
         self.detector_error = detector_error
@@ -63,6 +71,7 @@ class Viewer:
             session = ViewerSession(
                 client, self.source, self.detector, self.compute_lock,
                 detector_error=self.detector_error, review_store=self.review_store,
+                robot=self.robot, T_base_camera=self.T_base_camera,
             )
         except Exception:  # one tab's failure must not stop the server
             log.exception("building the viewer for client %s", client.client_id)
@@ -92,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; a busy port moves to the next free one)")
     p.add_argument("--store", help="review store for the Annotate mode (default DATASET/review.sqlite when it exists)")
+    p.add_argument("--robot-urdf", help="your arm's URDF for the Reachability panel (default: the shipped KUKA LBR iiwa 14)")
+    p.add_argument("--tool-frame", help="the URDF frame the grasp frame is attached to (default flange)")
+    p.add_argument("--tool-offset", type=float, default=0.0, help="adapter length from tool frame to grasp frame along +z, m")
+    p.add_argument("--base-pose", help='JSON {"T_base_camera": 4x4}: the camera in the robot base frame')
     p.add_argument("--device", choices=("cpu", "cuda"), default=None, help="default: cuda when available, else cpu")
     return p
 
@@ -124,13 +137,20 @@ def main(argv: list[str] | None = None) -> int:
         except LGrasp6DError as exc:
             print(f"lgrasp6d-viewer: error: {exc}", file=sys.stderr)
             return 2
+    try:
+        robot = load_robot(args.robot_urdf, args.tool_frame, args.tool_offset)
+        T_base_camera = load_base_pose(args.base_pose) if args.base_pose else None
+    except LGrasp6DError as exc:
+        print(f"lgrasp6d-viewer: error: {exc}", file=sys.stderr)
+        return 2
     detector, why = load_detector(args.checkpoint, args.device)
     if detector is None:
         if args.checkpoint:
             print(f"lgrasp6d-viewer: error: {why}", file=sys.stderr)
             return 2
         print(f"lgrasp6d-viewer: warning: no model, browsing only ({why})", file=sys.stderr)
-    viewer = Viewer(source, detector, host=args.host, port=args.port, detector_error=why, review_store=store)
+    viewer = Viewer(source, detector, host=args.host, port=args.port, detector_error=why, review_store=store,
+                    robot=robot, T_base_camera=T_base_camera)
     print(f"{len(ids)} scenes ({source.kind}) from {source.root}" + (f"; annotating with {store.path}" if store else ""))
     print(f"LGrasp6D viewer: open {viewer.url()} in a browser (Ctrl+C stops it)", flush=True)
     try:

@@ -27,7 +27,9 @@ from app.cloud_prep import Workspace
 from app.scene_sources import SceneSource, ViewScene
 from annotate.review_store import ReviewStore
 from app.viewer import glyphs
+from app.ik.robot import Robot
 from app.viewer.annotate_panel import AnnotatePanel
+from app.viewer.reach_panel import ReachPanel
 from model.detector import Detection, Detector, Progress
 from model.diffusion import Cancelled
 from model.errors import LGrasp6DError
@@ -124,6 +126,8 @@ class ViewerSession:
         detector_error: str | None = None,
         initial_scene: str | None = None,
         review_store: ReviewStore | None = None,
+        robot: Robot | None = None,
+        T_base_camera: np.ndarray | None = None,
     ) -> None:
         self.target = target
         self.gui = target.gui
@@ -145,6 +149,7 @@ class ViewerSession:
         self._build_gui()
         self._building = False
         self.annotate = AnnotatePanel(self, review_store) if review_store is not None else None
+        self.reach = ReachPanel(self, robot, T_base_camera) if robot is not None else None
         # The dataset's camera frame has y down and z forward; the world node turns it z-up for viser.
         self.scene_api.add_frame("/world", wxyz=CAMERA_TO_WORLD_WXYZ, show_axes=False)
         if self._ids:
@@ -591,6 +596,19 @@ class ViewerSession:
         self.grasp_list.content = self._list(result)
         self.grasp_info.content = "Click a gripper for its pose, width and checks."
         self.export_json.disabled = self.export_npz.disabled = False
+        if self.reach is not None:
+            self.reach.result_changed(result)
+
+    def recolour_detected(self, colours: np.ndarray | None) -> None:
+        """Colour the final grippers (``None``: back to their check colours), e.g. by reachability."""
+        handle = self._grasp_handles.get("/world/grasps/detected")
+        r = self.result
+        if handle is None or r is None:
+            return
+        if colours is None:
+            colours = glyphs.colours([r.checks.label(i) for i in range(len(r.detection.widths))])
+        if len(colours) == len(handle.batched_positions):
+            handle.batched_colors = colours
 
     def _readout(self, r: Result) -> str:
         s, det = r.settings, r.detection
@@ -642,6 +660,8 @@ class ViewerSession:
             f"support {r.support[index]}  \n{rows}"
         )
         self.grasp_info.content = text
+        if self.reach is not None:
+            self.reach.grasp_selected(int(index))
         return text
 
     # ----------------------------------------------------------------------------------- export
