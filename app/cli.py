@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "review": "accept or reject lifted grasps in a review store (what the viewer's Annotate mode does)",
     "export": "export the accepted grasps as a Grasp-Anything-6D folder with review.json",
     "reach": "check which grasps the KUKA iiwa (or your arm) can reach, with IK (pink)",
+    "serve": "the REST API and dashboard (FastAPI + uvicorn)",
 }
 
 

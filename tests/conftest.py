@@ -2,6 +2,15 @@
 
 from __future__ import annotations
 
+import base64
+import io
+import itertools
+import json
+import shutil
+import socket
+import subprocess
+import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -77,3 +86,96 @@ def synth_root(tmp_path_factory):
     rc = _cli_main(["synth", "--out", str(out), "--scenes", str(N_SCENES), "--seed", str(SEED), "--workers", "1", "--grasp-anything-2d", "--quiet"])
     assert rc == 0
     return out
+
+
+# ----------------------------------------------------------------------------- headless chromium
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class DevTools:
+    """The few CDP calls the test needs, on one page target."""
+
+    def __init__(self, port: int, timeout: float = 30.0) -> None:
+        from websockets.sync.client import connect
+
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=2) as r:
+                    pages = [t for t in json.load(r) if t["type"] == "page"]
+                if pages:
+                    break
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                raise TimeoutError("chromium's DevTools endpoint did not come up")
+            time.sleep(0.2)
+        self.ws = connect(pages[0]["webSocketDebuggerUrl"], max_size=2**26, open_timeout=10)
+        self.ids = itertools.count(1)
+
+    def call(self, method: str, **params):
+        msg_id = next(self.ids)
+        self.ws.send(json.dumps({"id": msg_id, "method": method, "params": params}))
+        while True:
+            reply = json.loads(self.ws.recv(timeout=60))
+            if reply.get("id") == msg_id:
+                if "error" in reply:
+                    raise RuntimeError(f"{method}: {reply['error']}")
+                return reply.get("result", {})
+
+    def screenshot(self) -> np.ndarray:
+        import numpy as np
+        from PIL import Image
+
+        data = self.call("Page.captureScreenshot", format="png")["data"]
+        return np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"))
+
+    def close(self) -> None:
+        self.ws.close()
+
+    @staticmethod
+    def wait_until(predicate, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"timed out waiting for {what}")
+            time.sleep(0.2)
+
+    def evaluate(self, expression: str):
+        """The value of a JavaScript expression in the page."""
+        return self.call("Runtime.evaluate", expression=expression, returnByValue=True).get("result", {}).get("value")
+
+
+@pytest.fixture
+def chromium(tmp_path):
+    """A factory: start Debian's headless chromium (no downloads) and return a DevTools page; closed after the test."""
+    if CHROMIUM is None:
+        pytest.skip("Debian's chromium is not installed (the README's test set-up installs it)")
+    started = []
+
+    def launch() -> DevTools:
+        port = _free_port()
+        proc = subprocess.Popen(
+            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--use-gl=angle",
+             "--use-angle=swiftshader", "--no-first-run", "--disable-extensions", f"--user-data-dir={tmp_path / 'profile'}",
+             f"--remote-debugging-port={port}", "--window-size=1280,800", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )
+        devtools = DevTools(port)
+        started.append((proc, devtools))
+        return devtools
+
+    yield launch
+    for proc, devtools in started:
+        devtools.close()
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()

@@ -18,7 +18,9 @@ import viser
 import numpy as np
 
 from annotate.review_store import STORE_NAME, ReviewStore
-from app.ik.base_pose import load_base_pose
+from app.api.server import BackgroundServer, is_loopback, read_token
+from app.api.service import ServiceState
+from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
 from app.scene_sources import SceneSource, open_source
 from app.viewer.session import ViewerSession
@@ -105,6 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tool-frame", help="the URDF frame the grasp frame is attached to (default flange)")
     p.add_argument("--tool-offset", type=float, default=0.0, help="adapter length from tool frame to grasp frame along +z, m")
     p.add_argument("--base-pose", help='JSON {"T_base_camera": 4x4}: the camera in the robot base frame')
+    p.add_argument("--api-port", type=int, default=8000, help="port of the REST API started beside the viewer (default 8000)")
+    p.add_argument("--no-api", action="store_true", help="do not start the REST API")
+    p.add_argument("--token-file", help="bearer token for the API (required when --host is not a loopback address)")
     p.add_argument("--device", choices=("cpu", "cuda"), default=None, help="default: cuda when available, else cpu")
     return p
 
@@ -153,11 +158,22 @@ def main(argv: list[str] | None = None) -> int:
                     robot=robot, T_base_camera=T_base_camera)
     print(f"{len(ids)} scenes ({source.kind}) from {source.root}" + (f"; annotating with {store.path}" if store else ""))
     print(f"LGrasp6D viewer: open {viewer.url()} in a browser (Ctrl+C stops it)", flush=True)
+    api = None
+    if not args.no_api:
+        try:
+            state = ServiceState(source, detector, why, store, robot, T_base_camera if T_base_camera is not None else DEFAULT_T_BASE_CAMERA,
+                                 token=read_token(args.token_file, args.host), viewer_url=viewer.url())
+            api = BackgroundServer(state, host=args.host, port=args.api_port).start()
+            print(f"REST API: http://{'127.0.0.1' if is_loopback(args.host) else args.host}:{api.port} (docs at /docs, dashboard at /)", flush=True)
+        except LGrasp6DError as exc:
+            print(f"lgrasp6d-viewer: warning: REST API not started: {exc}", file=sys.stderr)
     try:
         viewer.server.sleep_forever()
     except KeyboardInterrupt:
         pass
     finally:
+        if api is not None:
+            api.stop()
         viewer.stop()
     return 0
 

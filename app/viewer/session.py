@@ -24,6 +24,7 @@ import viser
 
 from app import ranking
 from app.cloud_prep import Workspace
+from app.prompt_match import match_prompt
 from app.scene_sources import SceneSource, ViewScene
 from annotate.review_store import ReviewStore
 from app.viewer import glyphs
@@ -42,7 +43,6 @@ log = logging.getLogger(__name__)
 POINT_SIZE = 0.004
 MAX_LISTED_SCENES = 500
 TOP_LISTED = 10
-MATCH_SIMILARITY = 0.75  # a typed prompt is scored against the scene object whose prompt it is this close to
 CAMERA_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # x right, z forward -> y, -y (down) -> z
 CAMERA_TO_WORLD_WXYZ = (np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0)
 HIGHLIGHT = np.array([255, 230, 0], dtype=np.float64)
@@ -509,19 +509,9 @@ class ViewerSession:
 
     # ------------------------------------------------------------------------------- evaluation
     def _match_target(self, scene: ViewScene, prompt: str) -> tuple[int | None, float | None]:
-        """The scene object the prompt names: an exact prompt, else the most similar (>= MATCH_SIMILARITY)."""
-        if not scene.prompts:
-            return self._selected_object(), None
-        lowered = [p.strip().lower() for p in scene.prompts]
-        if prompt.lower() in lowered:
-            return lowered.index(prompt.lower()), 1.0
-        emb = self.detector.text_encoder.encode([prompt, *scene.prompts]).numpy()
-        emb /= np.linalg.norm(emb, axis=1, keepdims=True) + 1e-12
-        sims = emb[1:] @ emb[0]
-        best = int(sims.argmax())
-        if sims[best] >= MATCH_SIMILARITY:
-            return best, float(sims[best])
-        return self._selected_object(), None
+        """The scene object the prompt names (see :func:`app.prompt_match.match_prompt`), else the picked object."""
+        target, similarity = match_prompt(self.detector.text_encoder, prompt, scene.prompts)
+        return (target, similarity) if target is not None else (self._selected_object(), None)
 
     def _negative_nearest(self, scene: ViewScene, negative: np.ndarray | None) -> list[tuple[str, float]]:
         if negative is None or not scene.prompts:

@@ -1,0 +1,89 @@
+"""Request and response bodies of the REST service, with the bounds a shared service needs."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+MAX_GRASPS = 1024
+MAX_STEPS = 200
+MAX_PROMPT = 300
+MAX_NEGATIVES = 8
+
+Matrix4 = list[list[float]]
+
+
+class DetectParams(BaseModel):
+    """What to detect. Send ``scene_id`` (a dataset scene) as JSON, or a capture as multipart with these as ``params``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    scene_id: str | None = Field(None, description="a scene of the served dataset; omit when uploading a capture")
+    prompt: str = Field(..., min_length=1, max_length=MAX_PROMPT, description="what to grasp, e.g. 'grasp the blue mug'")
+    n: int = Field(64, ge=1, le=MAX_GRASPS, description="number of grasps")
+    sampler: Literal["ddim", "ddpm"] = "ddim"
+    steps: int = Field(20, ge=1, le=MAX_STEPS, description="DDIM steps (DDPM always runs all T = 200)")
+    w: float = Field(0.2, ge=0.0, le=10.0, description="negative guidance scale")
+    npg: bool = Field(True, description="negative prompt guidance on/off")
+    negatives: list[str] = Field(default_factory=list, max_length=MAX_NEGATIVES, description="prompts not to grasp")
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+
+    @field_validator("prompt")
+    @classmethod
+    def _not_blank(cls, v: str) -> str:
+        if not v.strip():
+            raise ValueError("prompt is blank")
+        return v.strip()
+
+    @field_validator("negatives")
+    @classmethod
+    def _negatives(cls, v: list[str]) -> list[str]:
+        out = [p.strip() for p in v]
+        if any(not p or len(p) > MAX_PROMPT for p in out):
+            raise ValueError(f"negative prompts must be 1..{MAX_PROMPT} characters")
+        return out
+
+
+class GraspOut(BaseModel):
+    rank: int = Field(..., description="1 = best (collision-free, on the prompted object, most supported)")
+    pose: Matrix4 = Field(..., description="4x4 grasp pose in the camera frame (x right, y down, z forward; metres)")
+    pose_base: Matrix4 | None = Field(None, description="the pose in the robot base frame, when a base pose is configured")
+    width: float = Field(..., description="opening width, metres")
+    collision: bool = Field(..., description="the gripper marker contains a scene point")
+    target: bool | None = Field(None, description="the closing volume holds the prompted object's points (when a mask is known)")
+    support: int = Field(..., description="sampled grasps within 0.4 of this one in the 7-D grasp space")
+
+
+class Timings(BaseModel):
+    queue_ms: float
+    encode_ms: float
+    sample_ms: float
+    total_ms: float
+
+
+class DetectResponse(BaseModel):
+    grasps: list[GraspOut]
+    timings: Timings
+    scene_id: str | None = None
+    points: int = Field(..., description="points the model saw (8192)")
+
+
+class ReachRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    poses: list[Matrix4] = Field(..., min_length=1, max_length=MAX_GRASPS, description="grasp poses in the camera frame")
+    T_base_camera: Matrix4 | None = Field(None, description="camera pose in the robot base frame (default: the served one)")
+
+
+class ReviewDecision(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    reviewer: str = Field(..., min_length=1, max_length=100)
+    accept: list[int] = Field(default_factory=list, max_length=100000)
+    reject: list[int] = Field(default_factory=list, max_length=100000)
+    expected: dict[int, int | None] | None = Field(None, description="index -> decision id you last saw; a change since is a 409")
+
+
+class ExportRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field("reviewed", pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="folder name under the export root")
+    include_auto_ok: bool = False
