@@ -1,6 +1,7 @@
 """Export reviewed grasps: a Grasp-Anything-6D folder with exactly the accepted ones, plus ``review.json``.
 
-The scene files (points, masks, prompts) are rewritten from the lifted dataset (byte-identical); each
+The folder is written under a temporary name beside ``out`` and renamed when complete, so an
+interrupted export never leaves a half-written dataset that looks finished. The scene files (points, masks, prompts) are rewritten from the lifted dataset (byte-identical); each
 object's ``grasp/`` file holds the grasps whose current status is ``accepted`` (and, when asked,
 the untouched ``auto_ok`` ones), with the poses exactly as the store holds them. Grasps a person
 accepted that cannot be written (no depth, wider than the gripper) are listed in ``review.json``
@@ -11,6 +12,8 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import tempfile
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +22,7 @@ import numpy as np
 
 from annotate.review_store import ACCEPTED, AUTO_OK, ReviewStore
 from model import ga6d_io
-from model.atomic import write_atomic
+from model.atomic import _UMASK, write_atomic
 from model.errors import InputError
 from model.grasp import MAX_WIDTH
 
@@ -36,6 +39,23 @@ def export_reviewed(store: ReviewStore, data: str | os.PathLike, out: str | os.P
     data, out = Path(data), Path(out)
     if out.resolve() == data.resolve():
         raise InputError("--out must be a new folder, not the lifted dataset itself")
+    if out.exists() and any(out.iterdir()):
+        raise InputError(f"{out} already exists and is not empty; export to a new folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    final, out = out, Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        report = _write_export(store, data, out, include_auto_ok)
+        os.chmod(out, 0o777 & ~_UMASK)  # mkdtemp makes 0700
+        if final.exists():
+            final.rmdir()  # empty (checked above)
+        os.replace(out, final)  # the export appears complete or not at all
+    except BaseException:
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    return report
+
+
+def _write_export(store: ReviewStore, data: Path, out: Path, include_auto_ok: bool) -> ExportReport:
     dataset = ga6d_io.Dataset(data)
     keep = {ACCEPTED, AUTO_OK} if include_auto_ok else {ACCEPTED}
     by_object: dict[tuple[str, int], list] = defaultdict(list)
