@@ -28,7 +28,7 @@ import torch
 from PIL import Image
 
 from model import safe_pickle
-from model.errors import DatasetError, LGrasp6DError
+from model.errors import DatasetError, LGrasp6DError, first_line
 from model.atomic import write_atomic
 from model.ga6d_io import Grasps, check_scene_id, validate_grasps, validate_prompts
 from model.npy import dumps_npy, loads_npy
@@ -179,7 +179,7 @@ class GA2DDataset:
         try:
             t = torch.load(path, weights_only=True, map_location="cpu")
         except Exception as exc:  # torch raises many types for a bad or unsafe file
-            raise DatasetError(str(path), f"not a plain tensor file ({type(exc).__name__}: {exc})") from None
+            raise DatasetError(str(path), f"not a plain tensor file ({type(exc).__name__}: {first_line(exc)})") from None
         if not isinstance(t, torch.Tensor) or t.ndim != 2 or t.shape[1] != 6:
             raise DatasetError(str(path), "grasp labels must be an (N, 6) tensor [quality, x, y, w, h, theta]")
         return t.to(torch.float32).numpy()

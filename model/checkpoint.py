@@ -9,15 +9,13 @@ wrong in one line. Writes are atomic: an interrupted save leaves the previous fi
 from __future__ import annotations
 
 import os
-import pickle
-import zipfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from model.atomic import write_atomic
-from model.errors import LGrasp6DError
+from model.errors import LGrasp6DError, first_line
 
 FORMAT = "lgrasp6d-checkpoint/1"
 
@@ -55,9 +53,8 @@ def load_checkpoint(path: str | os.PathLike, text_encoder: str | None = None, ma
         raise CheckpointError(f"{path}: checkpoint not found")
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(f"{path}: not a readable checkpoint ({first[:160]})") from None
+    except Exception as exc:  # torch.load raises many types for corrupt or unsafe files
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {first_line(exc)})") from None
     if not isinstance(payload, dict) or "format" not in payload:
         raise CheckpointError(f"{path}: not an LGrasp6D checkpoint (no format field); convert official weights with `lgrasp6d convert-checkpoint`")
     if payload["format"] != FORMAT:

@@ -22,3 +22,9 @@ class UnsafePickleError(DatasetError):
 
 class InputError(LGrasp6DError):
     """A bad argument or array handed to a public function (wrong shape, NaN, empty)."""
+
+
+def first_line(exc: BaseException, limit: int = 160) -> str:
+    """A third-party exception as one short line for our messages (torch's run over several)."""
+    text = str(exc).strip()
+    return (text.splitlines()[0][:limit] if text else type(exc).__name__)

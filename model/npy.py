@@ -12,7 +12,7 @@ import io
 import numpy as np
 from numpy.lib import format as npformat
 
-from model.errors import DatasetError
+from model.errors import DatasetError, first_line
 
 
 def loads_npy(data: bytes, source: str = "<bytes>") -> np.ndarray:
@@ -28,8 +28,8 @@ def loads_npy(data: bytes, source: str = "<bytes>") -> np.ndarray:
             shape, fortran, dtype = npformat.read_array_header_2_0(buf, max_header_size=10000)
         else:
             raise ValueError(f"unsupported .npy version {version}")
-    except (ValueError, EOFError, SyntaxError, TypeError) as exc:
-        raise DatasetError(source, f"not a valid .npy file ({exc})") from None
+    except Exception as exc:  # numpy's header parser can raise ValueError, SyntaxError, tokenize errors, ...
+        raise DatasetError(source, f"not a valid .npy file ({first_line(exc)})") from None
     if dtype.hasobject:
         raise DatasetError(source, "refused .npy with object dtype (it would need pickle)")
     count = 1
