@@ -12,7 +12,6 @@ percentiles, 503s, mismatches, and the process's RSS at the start, the peak, and
 from __future__ import annotations
 
 import argparse
-import resource
 import sys
 import threading
 import time

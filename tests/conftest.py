@@ -129,7 +129,7 @@ class DevTools:
                     raise RuntimeError(f"{method}: {reply['error']}")
                 return reply.get("result", {})
 
-    def screenshot(self) -> np.ndarray:
+    def screenshot(self) -> "np.ndarray":  # noqa: F821 - numpy is imported lazily
         import numpy as np
         from PIL import Image
 

@@ -153,7 +153,10 @@ class ViewerSession:
         # The dataset's camera frame has y down and z forward; the world node turns it z-up for viser.
         self.scene_api.add_frame("/world", wxyz=CAMERA_TO_WORLD_WXYZ, show_axes=False)
         if self._ids:
-            self.load_scene(initial_scene if initial_scene in self._ids else self._ids[0])
+            first = [initial_scene] if initial_scene in self._ids else []
+            for sid in first + self._ids[:20]:  # partial datasets: open the first scene that has a point cloud
+                if self.load_scene(sid, notify=False):
+                    break
         else:
             self._status("This folder holds no scenes.")
 
@@ -247,19 +250,21 @@ class ViewerSession:
         current = self._ids.index(self.scene.id) if self.scene is not None and self.scene.id in self._ids else -1
         self.load_scene(self._ids[(current + delta) % len(self._ids)])
 
-    def load_scene(self, scene_id: str) -> bool:
+    def load_scene(self, scene_id: str, notify: bool = True) -> bool:
         """Open a scene; on a bad file, say so in the panel (and a notification) and keep the last scene."""
         self.cancel()
         try:
             scene = self.source.load(scene_id, self.workspace)
         except LGrasp6DError as exc:
             self._status(f"**Could not open `{scene_id}`:** {exc}")
-            self._notify("Scene failed to load", str(exc), color="red")
+            if notify:
+                self._notify("Scene failed to load", str(exc), color="red")
             return False
         except Exception as exc:  # an unexpected file problem must not take the viewer down
             log.exception("loading scene %s", scene_id)
             self._status(f"**Could not open `{scene_id}`:** unexpected {type(exc).__name__}: {exc}")
-            self._notify("Scene failed to load", f"{type(exc).__name__}: {exc}", color="red")
+            if notify:
+                self._notify("Scene failed to load", f"{type(exc).__name__}: {exc}", color="red")
             return False
         with self._state_lock:
             self.scene = scene

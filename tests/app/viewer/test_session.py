@@ -162,3 +162,11 @@ def test_without_a_model_the_viewer_still_browses(server):
     assert s.scene is not None
     assert not s.detect(DetectSettings(prompt="grasp the mug"))
     assert "No model loaded" in s.readout.content
+
+
+def test_partial_real_samples_open_at_the_first_scene_with_a_cloud(server, detector, samples_root):
+    source = open_source(samples_root)
+    s = ViewerSession(server, source, detector)
+    assert s.scene is not None and s.scene.points.shape[1] == 6
+    no_cloud = next(i for i in source.scene_ids() if not source.dataset.files(i).pc)
+    assert not s.load_scene(no_cloud) and "no point cloud" in s.scene_info.content
