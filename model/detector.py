@@ -13,6 +13,10 @@ the scene encoding. DDIM's quality is flat from 10 steps on for that model, so 5
 fast setting) is the default that costs little over 20 and keeps a margin for well-trained
 models; 20 is the interactive choice (the viewer), ``sampler="ddpm"`` the paper's full setting.
 
+Grasp representation: ``config["representation"]`` is ``"se3"`` (the paper's 7-D log, the
+default and what official checkpoints use) or ``"centred"`` (rotation vector, closing-volume
+centre relative to the scene's mean point ×5, width; :func:`model.grasp.poses_to_centred`).
+
 Width convention: checkpoints say in ``config["width"]`` what their 7th coordinate means:
 ``"normalized"`` (ours, ``2 w / 0.202 - 1``) or ``"metres"`` (the reference code diffuses the raw
 width; converted official checkpoints). The detector converts the sampled coordinate to metres,
@@ -42,7 +46,7 @@ import torch
 from model.checkpoint import CheckpointError, load_checkpoint
 from model.diffusion import Cancelled, NegativeMode, Schedule, ddim_timesteps, sample
 from model.errors import InputError
-from model.grasp import MAX_WIDTH, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
+from model.grasp import MAX_WIDTH, REPRESENTATIONS, centred_to_poses, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
 from model.network import LGrasp6DNet
 from model.pointnet2 import SA1
 from model.text_encoder import DIMS, TextEncoder, default_cache_dir, get_text_encoder
@@ -172,9 +176,12 @@ class Detector:
         width_convention: str = "normalized",
         device: torch.device | str = "cpu",
         checkpoint: str | None = None,
+        representation: str = "se3",
     ) -> None:
         if width_convention not in WIDTH_CONVENTIONS:
             raise InputError(f"unknown width convention {width_convention!r}")
+        if representation not in REPRESENTATIONS:
+            raise InputError(f"unknown grasp representation {representation!r} ({'|'.join(REPRESENTATIONS)})")
         if text_encoder.dim != net.dim:
             raise InputError(f"text encoder {text_encoder.name!r} is {text_encoder.dim}-D, the network {net.dim}-D")
         self.device = torch.device(device)
@@ -182,6 +189,7 @@ class Detector:
         self.schedule = schedule
         self.text_encoder = text_encoder
         self.width_convention = width_convention
+        self.representation = representation
         self.checkpoint = checkpoint
 
     @classmethod
@@ -212,12 +220,20 @@ class Detector:
         elif text_encoder.dim != dim:
             raise CheckpointError(f"{path}: the given text encoder is {text_encoder.dim}-D, the checkpoint {dim}-D")
         schedule = Schedule.linear(T, convention=schedule_name)
-        return cls(net, schedule, text_encoder, width_convention=width, device=dev, checkpoint=str(path))
+        representation = str(payload["config"].get("representation", "se3"))
+        if representation not in REPRESENTATIONS:
+            raise CheckpointError(f"{path}: unknown grasp representation {representation!r} ({'|'.join(REPRESENTATIONS)})")
+        return cls(net, schedule, text_encoder, width_convention=width, device=dev, checkpoint=str(path),
+                   representation=representation)
 
     # -- conversions ------------------------------------------------------------------------------
-    def _to_grasps(self, g: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _to_grasps(self, g: torch.Tensor, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sampled vectors in the checkpoint's convention -> (poses, widths m, our vectors)."""
         g = g.detach().to("cpu", torch.float64).numpy()
+        if self.representation == "centred":
+            poses, metres = centred_to_poses(g, origin)
+            widths = np.clip(metres, 0.0, MAX_WIDTH)
+            return poses, widths, poses_to_vectors(poses, widths)
         metres = g[:, 6] if self.width_convention == "metres" else denormalize_width(g[:, 6])
         widths = np.clip(metres, 0.0, MAX_WIDTH)
         poses, _ = vectors_to_poses(np.concatenate([g[:, :6], normalize_width(widths)[:, None]], 1))
@@ -273,6 +289,7 @@ class Detector:
         total_steps = self.check_request(prompt, n, sampler, steps, every)
         steps = None if sampler == "ddpm" else total_steps
         pts = _check_points(points)
+        origin = pts[:, :3].astype(np.float64).mean(0)
         if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not math.isfinite(w):
             raise InputError(f"guidance scale w must be a finite number, got {w!r}")
         negatives = list(negatives)
@@ -306,7 +323,7 @@ class Detector:
             if callback is not None:
 
                 def step_callback(done: int, t: int, g: torch.Tensor) -> bool | None:
-                    poses, widths, vectors = self._to_grasps(g)
+                    poses, widths, vectors = self._to_grasps(g, origin)
                     return callback(Progress(done, total_steps, t, poses, widths, vectors))
 
             g = sample(
@@ -326,7 +343,7 @@ class Detector:
                 every=int(every),
                 cancel=cancel,
             )
-            poses, widths, vectors = self._to_grasps(g)
+            poses, widths, vectors = self._to_grasps(g, origin)
         end = time.perf_counter()
         return Detection(poses, widths, vectors, encoded - start, end - encoded, end - start, negative)
 

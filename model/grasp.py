@@ -48,3 +48,39 @@ def canonical_poses(poses: np.ndarray) -> np.ndarray:
     out[flip, :3, 0] *= -1
     out[flip, :3, 1] *= -1
     return out
+
+
+# -- the "centred" diffusion space: rotation vector, grasp centre relative to the scene, width --------
+CENTRE_Z = 0.15575  # m: middle of the closing volume along the approach axis ((0.1155 + 0.196) / 2)
+TRANSLATION_SCALE = 5.0  # 0.2 m from the scene centre -> 1.0
+REPRESENTATIONS = ("se3", "centred")
+
+
+def poses_to_centred(poses: np.ndarray, widths: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """``(N, 7)`` ``[ω, 5·(c − origin), 2w/0.202 − 1]``: ``c`` the closing-volume centre, ``origin`` the scene's mean point.
+
+    Unlike the se(3) log (``u = V(ω)⁻¹ t``), the position part does not depend on the rotation, so
+    an error in the yaw — the hardest coordinate, one grasp having many valid yaws — no longer
+    throws the grasp across the scene; it is centred on the scene and scaled to about unit spread.
+    """
+    from scipy.spatial.transform import Rotation
+
+    poses = np.asarray(poses, np.float64)
+    omega = Rotation.from_matrix(poses[:, :3, :3]).as_rotvec()
+    centre = poses[:, :3, 3] + CENTRE_Z * poses[:, :3, 2]
+    return np.concatenate([omega, (centre - np.asarray(origin, np.float64)) * TRANSLATION_SCALE,
+                           normalize_width(np.asarray(widths, np.float64))[:, None]], 1)
+
+
+def centred_to_poses(vectors: np.ndarray, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`poses_to_centred`: poses ``(N, 4, 4)`` and widths ``(N,)`` in metres."""
+    from scipy.spatial.transform import Rotation
+
+    v = np.asarray(vectors, np.float64)
+    R = Rotation.from_rotvec(v[:, :3]).as_matrix()
+    centre = v[:, 3:6] / TRANSLATION_SCALE + np.asarray(origin, np.float64)
+    poses = np.zeros((len(v), 4, 4))
+    poses[:, :3, :3] = R
+    poses[:, :3, 3] = centre - CENTRE_Z * R[:, :, 2]
+    poses[:, 3, 3] = 1.0
+    return poses, denormalize_width(v[:, 6])

@@ -33,6 +33,7 @@ from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.network import LGrasp6DNet
 from model.text_encoder import get_text_encoder
+from model.grasp import REPRESENTATIONS
 from model.train_data import PairDataset
 
 CHECKPOINT_NAME = "last.pt"
@@ -79,11 +80,13 @@ class TrainConfig:
     clip_grad: float = 1.0
     token_views: int = 4
     canonical_grasps: bool = False
+    representation: str = "se3"
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
     """The checkpoint ``config`` every loader reads (dim, T, schedule, width convention)."""
-    return {"dim": dim, "T": cfg.T, "schedule": cfg.schedule, "width": "normalized", "train": asdict(cfg)}
+    return {"dim": dim, "T": cfg.T, "schedule": cfg.schedule, "width": "normalized", "representation": cfg.representation,
+            "train": asdict(cfg)}
 
 
 def _distributed() -> tuple[int, int]:
@@ -152,6 +155,8 @@ def _frozen_tokens(net: LGrasp6DNet, pairs: PairDataset, device: torch.device, s
 
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path:
     """Run (or continue) training; returns the path of the final checkpoint."""
+    if cfg.representation not in REPRESENTATIONS:
+        raise LGrasp6DError(f"unknown grasp representation {cfg.representation!r} ({'|'.join(REPRESENTATIONS)})")
     if min(cfg.max_steps, cfg.batch_scenes, cfg.grasps_per_scene, cfg.token_views) < 1:
         raise LGrasp6DError("--max-steps, --batch-scenes, --grasps-per-scene and --token-views must be at least 1")
     rank, world = _distributed()
@@ -162,7 +167,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
         torch.set_flush_denormal(True)
     out = Path(cfg.out)
     ckpt_path = out / CHECKPOINT_NAME
-    pairs = PairDataset(Dataset(cfg.data), cfg.split, cfg.max_scenes, canonical=cfg.canonical_grasps)
+    pairs = PairDataset(Dataset(cfg.data), cfg.split, cfg.max_scenes, canonical=cfg.canonical_grasps,
+                        representation=cfg.representation)
     encoder = get_text_encoder(cfg.text_encoder)
     prompts = pairs.prompts()
     table = dict(zip(prompts, encoder.encode(prompts)))
@@ -183,6 +189,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
             raise CheckpointError(f"{ckpt_path}: width {state['config'].get('dim')} does not match encoder {cfg.text_encoder}")
         net.load_state_dict(state["model"])
         optim.load_state_dict(state["extra"]["optimizer"])
+        for group in optim.param_groups:  # --lr / --weight-decay given now apply from here on
+            group["lr"], group["weight_decay"] = cfg.lr, cfg.weight_decay
         step = state["step"]
         if world == 1:  # a single process continues exactly where it stopped
             rng.bit_generator.state = state["extra"]["numpy_rng"][0]

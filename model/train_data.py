@@ -16,7 +16,7 @@ import torch
 
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
-from model.grasp import canonical_poses, poses_to_vectors
+from model.grasp import canonical_poses, poses_to_centred, poses_to_vectors
 
 Split = Literal["train", "test", "all"]
 TRAIN_FRACTION = 0.8
@@ -62,9 +62,11 @@ class PairDataset:
     """Every (scene, object) with a prompt, a point cloud and grasps; scenes are held in memory once read.
 
     ``canonical``: train on :func:`model.grasp.canonical_poses` (one pose per symmetric grasp).
+    ``representation``: ``"se3"`` (the paper's 7-D log) or ``"centred"`` (:func:`model.grasp.poses_to_centred`).
     """
 
-    def __init__(self, dataset: Dataset, split: Split = "train", max_scenes: int | None = None, canonical: bool = False) -> None:
+    def __init__(self, dataset: Dataset, split: Split = "train", max_scenes: int | None = None, canonical: bool = False,
+                 representation: str = "se3") -> None:
         self.dataset = dataset
         self.pairs: list[Pair] = []
         self._points: dict[str, np.ndarray] = {}
@@ -79,7 +81,10 @@ class PairDataset:
                     continue
                 others = [p for j, p in enumerate(scene.prompts) if j != i]
                 poses = canonical_poses(g.poses) if canonical else g.poses
-                vectors = poses_to_vectors(poses, g.widths).astype(np.float32)
+                if representation == "centred":
+                    vectors = poses_to_centred(poses, g.widths, scene.points[:, :3].mean(0)).astype(np.float32)
+                else:
+                    vectors = poses_to_vectors(poses, g.widths).astype(np.float32)
                 self.pairs.append(Pair(sid, i, scene.prompts[i], others, vectors))
             self._points[sid] = scene.points.astype(np.float32)
         if not self.pairs:

@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --freeze-encoder: encodings per scene under random FPS starts (default 4)")
     parser.add_argument("--canonical-grasps", action="store_true",
                         help="train on one pose per symmetric grasp (closing axis towards camera +x)")
+    parser.add_argument("--representation", choices=("se3", "centred"), default="se3",
+                        help="diffusion space: se3 (the paper's log coordinates) or centred (rotation vector, grasp centre "
+                             "relative to the scene, width)")
     parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
 
 
@@ -43,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed, split=args.split, device=args.device, max_scenes=args.max_scenes,
         freeze_encoder=args.freeze_encoder, clip_grad=args.clip_grad,
         token_views=args.token_views, canonical_grasps=args.canonical_grasps,
+        representation=args.representation,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")

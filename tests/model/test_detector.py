@@ -152,3 +152,29 @@ def test_checkpoint_errors(tmp_path, detector):
     save_checkpoint(odd, {}, {"dim": 384, "T": 200, "schedule": "cosine", "width": "normalized"}, "minilm")
     with pytest.raises(LGrasp6DError, match="unknown schedule"):
         Detector.from_checkpoint(odd, text_encoder=detector.text_encoder)
+
+
+def test_a_centred_checkpoint_returns_poses_around_the_scene(tmp_path):
+    import torch
+
+    from model.checkpoint import save_checkpoint
+    from model.detector import Detector
+    from model.grasp import centred_to_poses
+    from model.network import LGrasp6DNet
+
+    torch.manual_seed(0)
+    cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized", "representation": "centred"}
+    path = save_checkpoint(tmp_path / "c.pt", LGrasp6DNet(384).state_dict(), cfg, "minilm")
+    det = Detector.from_checkpoint(path)
+    assert det.representation == "centred"
+    rng = np.random.default_rng(0)
+    pts = np.c_[rng.uniform(-0.2, 0.2, (8192, 2)) + [3.0, 0.0], rng.uniform(0.5, 0.9, 8192), rng.uniform(0, 1, (8192, 3))]
+    d = det.detect(pts, "grasp the mug", n=16, steps=5)
+    assert np.allclose(d.vectors, __import__("model.grasp", fromlist=["poses_to_vectors"]).poses_to_vectors(d.poses, d.widths))
+    centres = d.poses[:, :3, 3] + 0.15575 * d.poses[:, :3, 2]
+    assert np.abs(np.median(centres[:, 0]) - 3.0) < 1.0, "positions are relative to the scene, wherever it is"
+    bad = dict(cfg, representation="polar")
+    save_checkpoint(tmp_path / "b.pt", LGrasp6DNet(384).state_dict(), bad, "minilm")
+    with pytest.raises(Exception, match="representation"):
+        Detector.from_checkpoint(tmp_path / "b.pt")
+    assert centred_to_poses is not None

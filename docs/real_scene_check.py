@@ -1,0 +1,59 @@
+"""The model card's real-scene check: the checkpoint on real Grasp-Anything-6D clouds, prompts naming what is visible.
+
+Run: ``python docs/real_scene_check.py [--checkpoint CKPT] [--samples ../shared/fixtures/grasp-anything-6d]``.
+The real samples carry no masks or grasps for these clouds, so only the collision-free rate (CFR)
+and the share of grasps whose closing volume holds any scene point ("touching") can be measured;
+a few are rendered to ``docs/figures/real-*.png`` with ``lgrasp6d render``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from model.detector import Detector  # noqa: E402
+from model.ga6d_io import Dataset  # noqa: E402
+from model.gripper import gripper_collides, points_in_closing_volume  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint", default=str(ROOT / "checkpoints" / "lgrasp6d-minilm.pt"))
+    ap.add_argument("--samples", default=str(ROOT.parent / "shared" / "fixtures" / "grasp-anything-6d"))
+    ap.add_argument("--render", type=int, default=3, help="how many scenes to render")
+    args = ap.parse_args()
+    prompts = {k: v for k, v in json.loads((ROOT / "docs" / "real_prompts.json").read_text()).items() if not k.startswith("_")}
+    ds = Dataset(args.samples)
+    ids = [s for s in ds.scene_ids() if ds.files(s).pc]
+    det = Detector.from_checkpoint(args.checkpoint, device="cpu")
+    rows = []
+    for prefix, prompt in prompts.items():
+        sid = next(s for s in ids if s.startswith(prefix))
+        points = ds.load_points(sid)
+        d = det.detect(points, prompt, n=64, steps=20, seed=0)
+        free = ~gripper_collides(points[:, :3], d.poses, d.widths)
+        touching = points_in_closing_volume(points[:, :3], d.poses, d.widths).any(1)
+        rows.append((sid, prompt, float(free.mean()), float(touching.mean()), float((free & touching).mean())))
+    print("| scene | prompt | CFR | touching | free and touching |")
+    print("|---|---|---|---|---|")
+    for sid, prompt, cfr, touch, both in rows:
+        print(f"| {sid[:8]} | {prompt} | {cfr:.2f} | {touch:.2f} | {both:.2f} |")
+    mean = np.mean([r[2:] for r in rows], 0)
+    print(f"| **mean of {len(rows)}** | | **{mean[0]:.2f}** | **{mean[1]:.2f}** | **{mean[2]:.2f}** |")
+    for sid, prompt, *_ in rows[: args.render]:
+        out = ROOT / "docs" / "figures" / f"real-{sid[:8]}.png"
+        subprocess.run([sys.executable, "-m", "app.cli", "render", "--data", args.samples, "--scene", sid, "--out", str(out),
+                        "--checkpoint", args.checkpoint, "--prompt", prompt, "--n", "32"], check=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
