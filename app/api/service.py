@@ -214,7 +214,7 @@ def create_app(state: ServiceState) -> FastAPI:
             body = await request.body()
             params = DetectParams.model_validate_json(body or b"{}")
         except ValidationError as exc:
-            raise HTTPException(422, exc.errors(include_url=False, include_context=False)) from None
+            raise HTTPException(422, exc.errors(include_url=False, include_context=False, include_input=False)) from None
         if params.scene_id is None:
             raise InputError("give 'scene_id' (JSON) or upload a capture (multipart: params + points or depth + intrinsics)")
         scene = _scene(params.scene_id)
