@@ -127,8 +127,12 @@ def main() -> int:
     start = time.monotonic()
     for w in workers:
         w.start()
+    samples = []  # (minute, RSS MB) once a minute: bounded memory shows as a flat series
     while any(w.is_alive() for w in workers):
         peak = max(peak, rss_mb())
+        elapsed = time.monotonic() - start
+        if not samples or elapsed >= 60 * len(samples):
+            samples.append((elapsed / 60, rss_mb()))
         time.sleep(1.0)
     seconds = time.monotonic() - start
     stop.set()
@@ -143,6 +147,7 @@ def main() -> int:
     print(f"| API latency p50 / p90 / p99 | {p[0]:.0f} / {p[1]:.0f} / {p[2]:.0f} ms |")
     print(f"| API answers differing from the single-request answer | {stats['api_mismatch']} |")
     print(f"| RSS start / peak / end | {rss0:.0f} / {peak:.0f} / {rss_mb():.0f} MB |")
+    print(f"| RSS each minute | {', '.join(f'{m:.0f} min {r:.0f} MB' for m, r in samples)} |")
     bad = stats["viewer_mismatch"] + stats["api_mismatch"] + stats["api_other"]
     return 0 if bad == 0 else 1
 
