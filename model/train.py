@@ -161,10 +161,18 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
         raise LGrasp6DError("--max-steps, --batch-scenes, --grasps-per-scene and --token-views must be at least 1")
     rank, world = _distributed()
     device = _device(cfg.device, rank)
-    if device.type == "cpu":
-        # Weight decay drives some weights and Adam moments into the subnormal range, where x86 float
-        # arithmetic is ~100x slower: a frozen-encoder run slowed from 0.15 to 1.2 s a step. Flush them to 0.
-        torch.set_flush_denormal(True)
+    # Weight decay drives some weights and Adam moments into the subnormal range, where x86 float
+    # arithmetic is ~100x slower: a frozen-encoder run slowed from 0.15 to 1.2 s a step. Flush them to
+    # 0 while training (a process-wide CPU flag, so it is switched back off afterwards).
+    flush = device.type == "cpu" and torch.set_flush_denormal(True)
+    try:
+        return _train(cfg, resume, progress, rank, world, device)
+    finally:
+        if flush:
+            torch.set_flush_denormal(False)
+
+
+def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int, device: torch.device) -> Path:
     out = Path(cfg.out)
     ckpt_path = out / CHECKPOINT_NAME
     pairs = PairDataset(Dataset(cfg.data), cfg.split, cfg.max_scenes, canonical=cfg.canonical_grasps,
