@@ -83,17 +83,19 @@ def prepare(cloud: np.ndarray, workspace: Workspace | None = None, n: int = MODE
 
 
 def depth_to_points(
-    color: np.ndarray, depth: np.ndarray, fx: float, fy: float, cx: float, cy: float, depth_scale: float
-) -> np.ndarray:
+    color: np.ndarray | None, depth: np.ndarray, fx: float, fy: float, cx: float, cy: float, depth_scale: float,
+    *, return_pixels: bool = False,
+) -> np.ndarray | tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """An RGB-D frame -> ``(N, 6)`` camera-frame points of the pixels with depth > 0.
 
     ``depth`` holds raw values; metres = raw / ``depth_scale`` (1000 for millimetre PNGs).
+    ``color`` None gives grey points; ``return_pixels`` also returns each point's (row, column).
     Pinhole model in the OpenCV convention (pixel (u, v) centred at integer coordinates), as
     RealSense, Azure Kinect and Open3D intrinsics are given.
     """
     if depth.ndim != 2:
         raise InputError(f"a depth image must be one channel, got shape {depth.shape}")
-    if color.shape[:2] != depth.shape:
+    if color is not None and color.shape[:2] != depth.shape:
         raise InputError(f"colour {color.shape[:2]} and depth {depth.shape} images differ in size")
     if not (fx > 0 and fy > 0 and depth_scale > 0):
         raise InputError("fx, fy and depth_scale must be positive")
@@ -102,7 +104,11 @@ def depth_to_points(
     z = z[v, u]
     x = (u - cx) * z / fx
     y = (v - cy) * z / fy
-    rgb = color[v, u, :3].astype(np.float64)
-    if np.issubdtype(color.dtype, np.integer):
-        rgb /= float(np.iinfo(color.dtype).max)
-    return np.concatenate([np.stack([x, y, z], 1), rgb], 1)
+    if color is None:
+        rgb = np.full((v.size, 3), GREY)
+    else:
+        rgb = color[v, u, :3].astype(np.float64)
+        if np.issubdtype(color.dtype, np.integer):
+            rgb /= float(np.iinfo(color.dtype).max)
+    points = np.concatenate([np.stack([x, y, z], 1), rgb], 1)
+    return (points, (v, u)) if return_pixels else points

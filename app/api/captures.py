@@ -13,7 +13,7 @@ import json
 import numpy as np
 from PIL import Image
 
-from app.cloud_prep import MODEL_POINTS, Workspace, as_xyzrgb, crop, resample
+from app.cloud_prep import MODEL_POINTS, Workspace, as_xyzrgb, crop, depth_to_points, resample
 from model.errors import DatasetError, InputError
 from model.npy import loads_npy
 
@@ -118,14 +118,10 @@ def depth_capture(
         if mask.shape[:2] != (H, W):
             raise InputError(f"mask: expected {W}x{H} like the depth, got shape {mask.shape}")
         mask = (mask if mask.ndim == 2 else mask[..., 0]) > 0
-    valid = np.isfinite(depth) & (depth > 0)
-    v, u = np.nonzero(valid)
-    if v.size == 0:
+    pts, (v, u) = depth_to_points(rgb, depth, k["fx"], k["fy"], k["cx"], k["cy"], 1.0, return_pixels=True)
+    if pts.shape[0] == 0:
         raise InputError("depth: no pixel has a valid (positive) depth")
-    z = depth[v, u]
-    xyz = np.stack([(u - k["cx"]) * z / k["fx"], (v - k["cy"]) * z / k["fy"], z], 1)
-    colour = rgb[v, u, :3].astype(np.float64) / 255.0 if rgb is not None else np.full((v.size, 3), 0.6)
-    pts = np.concatenate([xyz, colour], 1)
+    xyz = pts[:, :3]
     ws = workspace or Workspace()
     inside = np.all((xyz >= ws.lower) & (xyz <= ws.upper), axis=1)
     if inside.sum() < MIN_POINTS:
