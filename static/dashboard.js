@@ -109,6 +109,8 @@ async function refresh() {
   }
 }
 
+// A fresh default folder name per page load, so a second export does not collide with the first.
+$("#export-name").value = `reviewed-${new Date().toISOString().slice(0, 19).replace(/[-:]/g, "").replace("T", "-")}`;
 $("#export").addEventListener("click", doExport);
 $("#save-token").addEventListener("click", () => {
   localStorage.setItem("lgrasp6d-token", $("#token").value);
