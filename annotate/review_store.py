@@ -86,6 +86,14 @@ def default_store_path(dataset: str | os.PathLike) -> Path:
     return Path(dataset) / STORE_NAME
 
 
+def open_store(dataset: str | os.PathLike, store: str | os.PathLike | None = None) -> "ReviewStore | None":
+    """The store named by ``store`` (it must exist), else ``DATASET/review.sqlite`` when there is one, else None."""
+    if store is not None:
+        return ReviewStore(store)
+    path = default_store_path(dataset)
+    return ReviewStore(path) if path.is_file() else None
+
+
 class ReviewStore:
     """A connection per thread to one SQLite file; safe to share between viewer tabs and processes."""
 

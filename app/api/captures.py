@@ -13,7 +13,7 @@ import json
 import numpy as np
 from PIL import Image
 
-from app.cloud_prep import MODEL_POINTS, Workspace, as_xyzrgb, crop, depth_to_points, resample
+from app.cloud_prep import MODEL_POINTS, Workspace, depth_to_points, prepare
 from model.errors import DatasetError, InputError
 from model.npy import loads_npy
 
@@ -55,10 +55,10 @@ def points_capture(data: bytes, workspace: Workspace | None = None, seed: int = 
     bad = ~np.isfinite(arr).all(1)
     if bad.any():
         raise InputError(f"points: {int(bad.sum())} rows hold NaN or inf (first row {int(np.argmax(bad))}); drop them before sending")
-    pts = crop(as_xyzrgb(arr), workspace or Workspace())
-    if pts.shape[0] < MIN_POINTS:
-        raise InputError(f"points: only {pts.shape[0]} points inside the workspace box (need {MIN_POINTS}); metres, camera frame, z forward?")
-    return resample(pts, MODEL_POINTS, seed)
+    try:
+        return prepare(arr, workspace or Workspace(), MODEL_POINTS, seed, min_points=MIN_POINTS)
+    except InputError as exc:
+        raise InputError(f"points: {exc}") from None
 
 
 def parse_intrinsics(text: str | None) -> dict[str, float]:

@@ -59,9 +59,11 @@ class ServiceState:
     queue_size: int = 8
     viewer_url: str | None = None
     queue: JobQueue = field(init=False)
+    scene_set: frozenset[str] = field(init=False)  # sources list their scenes once, when opened
 
     def __post_init__(self) -> None:
         self.queue = JobQueue(self.queue_size)
+        self.scene_set = frozenset(self.source.scene_ids())
 
 
 class _UploadTooLarge(Exception):
@@ -151,7 +153,7 @@ def create_app(state: ServiceState) -> FastAPI:
         return {
             "dataset": str(state.source.root),
             "kind": state.source.kind,
-            "scenes": len(state.source.scene_ids()),
+            "scenes": len(state.scene_set),
             "model_loaded": state.detector is not None,
             "review": state.store.progress() if state.store is not None else None,
             "viewer_url": state.viewer_url,
@@ -159,7 +161,7 @@ def create_app(state: ServiceState) -> FastAPI:
 
     # ------------------------------------------------------------------------------ scenes
     def _scene(scene_id: str):
-        if scene_id not in set(state.source.scene_ids()):
+        if scene_id not in state.scene_set:
             raise HTTPException(404, f"no scene {scene_id!r}")
         try:
             return state.source.load(scene_id)

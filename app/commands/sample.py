@@ -26,6 +26,20 @@ def resolve_checkpoint(path: str | None) -> Path:
     )
 
 
+def load_detector(checkpoint: str | None, device: str | None) -> tuple[Detector | None, str | None]:
+    """The detector, or None and the reason when no ``--checkpoint`` was given and the default is unusable.
+
+    A ``--checkpoint`` the user named that fails to load raises: that is an error, not a fallback.
+    The viewer and the service still browse and review without a model.
+    """
+    try:
+        return Detector.from_checkpoint(resolve_checkpoint(checkpoint), device=device), None
+    except LGrasp6DError as exc:
+        if checkpoint:
+            raise
+        return None, str(exc)
+
+
 def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``sample`` and ``eval``."""
     parser.add_argument("--checkpoint", help="checkpoint file (default: checkpoints/lgrasp6d-minilm.pt in the repository, if present)")

@@ -3,19 +3,16 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import uvicorn
 
-from annotate.review_store import STORE_NAME, ReviewStore
+from annotate.review_store import open_store
 from app.api.server import read_token
 from app.api.service import DEFAULT_MAX_UPLOAD, ServiceState, create_app
-from app.commands.sample import DEFAULT_CHECKPOINT, resolve_checkpoint
+from app.commands.sample import DEFAULT_CHECKPOINT, load_detector
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import load_robot
 from app.scene_sources import open_source
-from model.detector import Detector
-from model.errors import LGrasp6DError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,22 +28,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", choices=("cpu", "cuda"))
 
 
-def build_state(args: argparse.Namespace, viewer_url: str | None = None) -> ServiceState:
-    """The service's state from command-line arguments (shared with the viewer's --api-port)."""
+def build_state(args: argparse.Namespace) -> ServiceState:
+    """The service's state from the command line (the viewer builds its own from what it already loaded)."""
     source = open_source(args.data)
-    try:
-        detector, why = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device), None
-    except LGrasp6DError as exc:
-        if args.checkpoint:
-            raise
-        detector, why = None, str(exc)
-    store_path = Path(args.store) if getattr(args, "store", None) else Path(args.data) / STORE_NAME
-    store = ReviewStore(store_path) if getattr(args, "store", None) or store_path.is_file() else None
-    T = load_base_pose(args.base_pose) if getattr(args, "base_pose", None) else DEFAULT_T_BASE_CAMERA
+    detector, why = load_detector(args.checkpoint, args.device)
+    T = load_base_pose(args.base_pose) if args.base_pose else DEFAULT_T_BASE_CAMERA
     return ServiceState(
-        source, detector, why, store, load_robot(), T,
-        max_upload=int(getattr(args, "max_upload_mb", DEFAULT_MAX_UPLOAD / 2**20) * 2**20),
-        queue_size=getattr(args, "queue", 8), viewer_url=viewer_url,
+        source, detector, why, open_store(args.data, args.store), load_robot(), T,
+        max_upload=int(args.max_upload_mb * 2**20), queue_size=args.queue,
     )
 
 

@@ -11,20 +11,19 @@ import logging
 import sys
 import threading
 
-from pathlib import Path
 
 import viser
 
 import numpy as np
 
-from annotate.review_store import STORE_NAME, ReviewStore
+from annotate.review_store import ReviewStore, open_store
 from app.api.server import BackgroundServer, is_loopback, read_token
 from app.api.service import ServiceState
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
 from app.scene_sources import SceneSource, open_source
 from app.viewer.session import ViewerSession
-from app.commands.sample import DEFAULT_CHECKPOINT, resolve_checkpoint
+from app.commands.sample import DEFAULT_CHECKPOINT, load_detector
 from model.detector import Detector
 from model.errors import LGrasp6DError
 
@@ -114,14 +113,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def load_detector(checkpoint: str | None, device: str | None) -> tuple[Detector | None, str | None]:
-    """The detector, or None and the reason (the viewer still browses scenes without a model)."""
-    try:
-        return Detector.from_checkpoint(resolve_checkpoint(checkpoint), device=device), None
-    except LGrasp6DError as exc:
-        return None, str(exc)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
@@ -134,25 +125,15 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 <= args.port <= 65535:
         print(f"lgrasp6d-viewer: error: port {args.port} is not in 0..65535", file=sys.stderr)
         return 2
-    store = None
-    store_path = Path(args.store) if args.store else Path(args.data) / STORE_NAME
-    if args.store or store_path.is_file():
-        try:
-            store = ReviewStore(store_path)
-        except LGrasp6DError as exc:
-            print(f"lgrasp6d-viewer: error: {exc}", file=sys.stderr)
-            return 2
     try:
+        store = open_store(args.data, args.store)
         robot = load_robot(args.robot_urdf, args.tool_frame, args.tool_offset)
         T_base_camera = load_base_pose(args.base_pose) if args.base_pose else None
+        detector, why = load_detector(args.checkpoint, args.device)
     except LGrasp6DError as exc:
         print(f"lgrasp6d-viewer: error: {exc}", file=sys.stderr)
         return 2
-    detector, why = load_detector(args.checkpoint, args.device)
     if detector is None:
-        if args.checkpoint:
-            print(f"lgrasp6d-viewer: error: {why}", file=sys.stderr)
-            return 2
         print(f"lgrasp6d-viewer: warning: no model, browsing only ({why})", file=sys.stderr)
     viewer = Viewer(source, detector, host=args.host, port=args.port, detector_error=why, review_store=store,
                     robot=robot, T_base_camera=T_base_camera)

@@ -380,7 +380,7 @@ class ViewerSession:
 
     def _on_prompt_edited(self) -> None:
         if not self._building and self.prompt.value.strip():
-            self.detect()  # viser sends a text box's value on Enter / blur: that is the "Enter" action
+            self.detect()  # each new value (Enter) starts a detection; it cancels the one still running
 
     def _on_sampler(self) -> None:
         ddpm = self.sampler.value == "ddpm"
@@ -464,8 +464,7 @@ class ViewerSession:
             with self.compute_lock:
                 if not self._current(job):
                     return
-                total = 1 if s.sampler == "ddpm" else s.steps
-                every = max(1, (200 if s.sampler == "ddpm" else total) // 10)
+                every = max(1, (self.detector.schedule.T if s.sampler == "ddpm" else s.steps) // 10)
 
                 def on_step(p: Progress) -> None:
                     if self._current(job):
@@ -532,8 +531,7 @@ class ViewerSession:
         target, similarity = self._match_target(scene, s.prompt)
         on_target = on_other = None
         if target is not None and target in scene.masks:
-            others = {i: m for i, m in scene.masks.items()}
-            on_target, on_other = grasp_landing(points, others, target, det.poses, det.widths)
+            on_target, on_other = grasp_landing(points, scene.masks, target, det.poses, det.widths)
         checks = ranking.GraspChecks(collides, on_target, on_other)
         order, support = ranking.rank(det.vectors, checks)
         metrics = detection_metrics(
