@@ -209,7 +209,7 @@ class Detector:
         payload = load_checkpoint(path, text_encoder=None if text_encoder is None else text_encoder.name)
         name = payload["text_encoder"]
         dim, T, schedule_name, width = _check_config(path, payload["config"], name)
-        net = LGrasp6DNet(dim)
+        net = LGrasp6DNet(dim, local_tokens=bool(payload["config"].get("local_tokens", False)))
         try:
             net.load_state_dict(payload["model"], strict=True)
         except (RuntimeError, KeyError, TypeError) as exc:

@@ -12,6 +12,10 @@ the ``noise_predictor.`` prefix; 384 for MiniLM):
 * ``final_net``: Linear(D, 128), LayerNorm, ReLU, Linear(128, 7) on attention output + query
 * ``negative_net``: Linear(D, D), LayerNorm, ReLU, Linear(D, D) on ``mean(tokens) - t``: the
   learned negative prompt embedding t~
+* ``token_local`` (only with ``local_tokens=True``, our addition, not in the reference):
+  Linear(422, D), LayerNorm, ReLU, Linear(D, D) on each token's local description (its centroid's
+  ``sa1``/``sa2`` features, colour and position, :class:`~model.pointnet2.PointNet2Encoder`),
+  added to the token. The last layer starts at zero, so a network without it is the same network.
 
 The scene is encoded once (:meth:`LGrasp6DNet.encode_scene`) into a :class:`SceneContext` that also
 holds the attention keys and values, projected once with the packed ``in_proj`` weights of the
@@ -29,7 +33,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from model.errors import InputError
-from model.pointnet2 import PointNet2Encoder
+from model.pointnet2 import LOCAL_CHANNELS, PointNet2Encoder
 
 GRASP_DIM = 7
 TIME_DIM = 64
@@ -90,12 +94,13 @@ class SceneContext:
 class LGrasp6DNet(nn.Module):
     """The denoising network eps(g_t, S, t, step) and the negative prompt head t~(S, t)."""
 
-    def __init__(self, dim: int = 384, heads: int = HEADS) -> None:
+    def __init__(self, dim: int = 384, heads: int = HEADS, local_tokens: bool = False) -> None:
         super().__init__()
         if dim % heads:
             raise InputError(f"width {dim} is not divisible by {heads} attention heads")
         self.dim = dim
         self.heads = heads
+        self.local_tokens = local_tokens
         self.scene_encoder = PointNet2Encoder(dim)
         self.time_encoder = SinusoidalTimeEmbedding(TIME_DIM)
         self.grasp_encoder = GraspEncoder(dim)
@@ -103,6 +108,10 @@ class LGrasp6DNet(nn.Module):
         self.grasp_pos_prompt_time_net = _mlp(dim + TIME_DIM, dim, dim)
         self.cross_attention = nn.MultiheadAttention(dim, heads, batch_first=True)
         self.final_net = _mlp(dim, 128, GRASP_DIM)
+        if local_tokens:
+            self.token_local = _mlp(LOCAL_CHANNELS, dim, dim)
+            nn.init.zeros_(self.token_local[3].weight)
+            nn.init.zeros_(self.token_local[3].bias)
 
     # -- once per scene -------------------------------------------------------------------------
     def encode_scene(
@@ -113,10 +122,28 @@ class LGrasp6DNet(nn.Module):
         fps_start: int | None = None,
     ) -> SceneContext:
         """Scene points ``(B, N, 6)`` -> :class:`SceneContext` (tokens, keys, values, mean)."""
-        return self.context_from_tokens(self.scene_encoder(points, generator=generator, fps_start=fps_start))
+        return self.context_from_tokens(*self.encode_tokens(points, generator=generator, fps_start=fps_start))
 
-    def context_from_tokens(self, tokens: torch.Tensor) -> SceneContext:
-        """Project tokens ``(B, n, D)`` to the attention's keys and values, once."""
+    def encode_tokens(
+        self,
+        points: torch.Tensor,
+        *,
+        generator: torch.Generator | None = None,
+        fps_start: int | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The scene encoder's output: tokens ``(B, n, D)`` and, with ``local_tokens``, their local descriptions."""
+        if not self.local_tokens:
+            return self.scene_encoder(points, generator=generator, fps_start=fps_start), None
+        return self.scene_encoder(points, generator=generator, fps_start=fps_start, with_local=True)
+
+    def context_from_tokens(self, tokens: torch.Tensor, local: torch.Tensor | None = None) -> SceneContext:
+        """Project tokens ``(B, n, D)`` (plus ``token_local(local)`` when given) to keys and values, once."""
+        if local is not None:
+            if not self.local_tokens:
+                raise InputError("local token descriptions given to a network built without local_tokens")
+            tokens = tokens + self.token_local(local)
+        elif self.local_tokens:
+            raise InputError("this network needs the tokens' local descriptions (local_tokens=True)")
         B, n, D = tokens.shape
         _, w_k, w_v = self.cross_attention.in_proj_weight.chunk(3)
         _, b_k, b_v = self.cross_attention.in_proj_bias.chunk(3)

@@ -29,12 +29,14 @@ import torch.nn.functional as F
 from torch import nn
 
 from model.errors import InputError
+from model.grasp import TRANSLATION_SCALE
 
 # (centroids, radii, neighbours, MLP widths per scale): the reference's three layers
 SA1 = (2048, (0.05, 0.1, 0.2), (32, 64, 128), ((16, 16, 32), (32, 32, 64), (32, 48, 64)))
 SA2 = (512, (0.2, 0.4), (64, 128), ((64, 64, 128), (64, 96, 128)))
 SA3 = (128, (0.4, 0.8), (128, 256), ((128, 128, 256), (128, 196, 256)))
 ENCODER_CHANNELS = 512  # sa3 output: 256 + 256
+LOCAL_CHANNELS = 160 + 256 + 3 + 3  # sa1 and sa2 features, rgb and position at each sa3 centroid
 IN_FEATURES = 6  # xyz + rgb
 _CHUNK_ELEMENTS = 1 << 19  # eval-mode MLP rows per chunk x widest layer: ~2 MiB of activations
 _MIN_CHUNK_ROWS = 8192  # below this the matrix products lose more than the cache gains
@@ -290,8 +292,12 @@ class SetAbstractionMSG(nn.Module):
         *,
         generator: torch.Generator | None = None,
         fps_start: int | None = None,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``xyz`` ``(B, N, 3)``, ``features`` ``(B, N, C)`` -> centroids ``(B, S, 3)``, ``(B, S, C')``."""
+        return_index: bool = False,
+    ) -> tuple[torch.Tensor, ...]:
+        """``xyz`` ``(B, N, 3)``, ``features`` ``(B, N, C)`` -> centroids ``(B, S, 3)``, ``(B, S, C')``.
+
+        ``return_index`` adds the centroids' indices ``(B, S)`` into ``xyz`` as a third element.
+        """
         B = xyz.shape[0]
         S = self.npoint
         centre_idx = farthest_point_sample(xyz, S, generator=generator, start=fps_start)
@@ -313,6 +319,8 @@ class SetAbstractionMSG(nn.Module):
                 for s in range(0, S, step)
             ]
             outputs.append(chunks[0] if len(chunks) == 1 else torch.cat(chunks, 1))
+        if return_index:
+            return centres, torch.cat(outputs, -1), centre_idx
         return centres, torch.cat(outputs, -1)
 
 
@@ -341,15 +349,36 @@ class PointNet2Encoder(nn.Module):
         *,
         generator: torch.Generator | None = None,
         fps_start: int | None = None,
-    ) -> torch.Tensor:
-        """Encode ``points`` ``(B, N, 6)``; ``generator``/``fps_start`` make farthest-point sampling repeatable."""
+        with_local: bool = False,
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """Encode ``points`` ``(B, N, 6)``; ``generator``/``fps_start`` make farthest-point sampling repeatable.
+
+        ``with_local`` also returns each token's local description ``(B, 128, LOCAL_CHANNELS)``: the
+        ``sa1`` and ``sa2`` features at its centroid (radii 5-40 cm, where ``sa3`` pools 40-80 cm,
+        about a whole tabletop), the centroid's colour and its position ``5 (c - mean(xyz))``.
+        ``sa3`` alone says little about *where* a token is or what small object it lies on.
+        """
         if points.dim() != 3 or points.shape[-1] != IN_FEATURES:
             raise InputError(f"scene points must be (B, N, 6) xyz+rgb, got {tuple(points.shape)}")
         if points.shape[1] < SA1[0]:
             raise InputError(f"a scene needs at least {SA1[0]} points, got {points.shape[1]}")
         points = points.to(self.sa1.conv_blocks[0][0].weight.dtype)  # dataset clouds are float64
         xyz = points[..., :3].contiguous()
-        xyz1, f1 = self.sa1(xyz, points, generator=generator, fps_start=fps_start)
-        xyz2, f2 = self.sa2(xyz1, f1, generator=generator, fps_start=fps_start)
-        _, f3 = self.sa3(xyz2, f2, generator=generator, fps_start=fps_start)
-        return self.proj(f3)
+        xyz1, f1, i1 = self.sa1(xyz, points, generator=generator, fps_start=fps_start, return_index=True)
+        xyz2, f2, i2 = self.sa2(xyz1, f1, generator=generator, fps_start=fps_start, return_index=True)
+        xyz3, f3, i3 = self.sa3(xyz2, f2, generator=generator, fps_start=fps_start, return_index=True)
+        tokens = self.proj(f3)
+        if not with_local:
+            return tokens
+        in1 = torch.gather(i2, 1, i3)  # sa3 centroids as sa1 centroids
+        in0 = torch.gather(i1, 1, in1)  # ... and as input points
+        local = torch.cat([
+            _take(f1, in1), _take(f2, i3), _take(points[..., 3:], in0),
+            TRANSLATION_SCALE * (xyz3 - xyz.mean(1, keepdim=True)),
+        ], -1)
+        return tokens, local
+
+
+def _take(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``values`` ``(B, N, C)`` at ``idx`` ``(B, S)`` -> ``(B, S, C)``."""
+    return torch.gather(values, 1, idx.unsqueeze(-1).expand(-1, -1, values.shape[-1]))

@@ -48,8 +48,8 @@ class Objective(torch.nn.Module):
         self.schedule = schedule
         self.p_uncond = p_uncond
 
-    def forward(self, points, grasps, text, negatives, negative_mask, generator=None, tokens=None):
-        context = None if tokens is None else self.net.context_from_tokens(tokens)
+    def forward(self, points, grasps, text, negatives, negative_mask, generator=None, tokens=None, local=None):
+        context = None if tokens is None else self.net.context_from_tokens(tokens, local)
         losses = training_loss(self.net, self.schedule, points, grasps, text, negatives, negative_mask,
                                generator=generator, p_uncond=self.p_uncond, context=context)
         return losses.total, losses.noise, losses.negative
@@ -81,12 +81,14 @@ class TrainConfig:
     token_views: int = 4
     canonical_grasps: bool = False
     representation: str = "se3"
+    local_tokens: bool = False
+    init: str | None = None
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
     """The checkpoint ``config`` every loader reads (dim, T, schedule, width convention)."""
     return {"dim": dim, "T": cfg.T, "schedule": cfg.schedule, "width": "normalized", "representation": cfg.representation,
-            "train": asdict(cfg)}
+            "local_tokens": cfg.local_tokens, "train": asdict(cfg)}
 
 
 def _distributed() -> tuple[int, int]:
@@ -134,13 +136,16 @@ def _plot(log_path: Path, png: Path) -> None:
 
 
 @torch.no_grad()
-def _frozen_tokens(net: LGrasp6DNet, pairs: PairDataset, device: torch.device, seed: int, views: int) -> dict[str, torch.Tensor]:
+def _frozen_tokens(
+    net: LGrasp6DNet, pairs: PairDataset, device: torch.device, seed: int, views: int
+) -> dict[str, tuple[torch.Tensor, torch.Tensor | None]]:
     """Freeze the scene encoder (eval mode, no gradient) and encode every training scene ``views`` times.
 
     The paper froze its encoder after 100 epochs; with it frozen, each step costs only the
     denoiser, which is what makes CPU training practical. Farthest-point sampling starts at a
     random point, at inference too, so each scene is cached under several random starts and a
-    step picks one: the denoiser never learns one fixed set of centroids.
+    step picks one: the denoiser never learns one fixed set of centroids. With ``local_tokens``
+    the tokens' local descriptions are cached with them (``token_local`` itself keeps learning).
     """
     net.scene_encoder.eval()
     net.scene_encoder.requires_grad_(False)
@@ -149,8 +154,24 @@ def _frozen_tokens(net: LGrasp6DNet, pairs: PairDataset, device: torch.device, s
     ids = list(dict.fromkeys(p.scene_id for p in pairs.pairs))
     for sid in tqdm(ids, desc="encode scenes", unit="scene", disable=len(ids) < 20 or not sys.stderr.isatty(), file=sys.stderr):
         points = torch.from_numpy(pairs.points(sid)).unsqueeze(0).to(device).expand(views, -1, -1)
-        out[sid] = net.scene_encoder(points, generator=gen)  # (views, 128, D)
+        out[sid] = net.encode_tokens(points, generator=gen)  # (views, 128, D), (views, 128, C) or None
     return out
+
+
+def _init_from(net: LGrasp6DNet, path: Path, text_encoder: str, dim: int) -> None:
+    """Start a new run from ``path``'s weights: every tensor whose name and shape match is copied.
+
+    Modules the checkpoint lacks (``token_local`` when adding local tokens to a trained model) keep
+    their fresh initialisation; a checkpoint that shares nothing with the network is an error.
+    """
+    state = load_checkpoint(path, text_encoder=text_encoder)
+    if state["config"].get("dim") != dim:
+        raise CheckpointError(f"{path}: width {state['config'].get('dim')} does not match encoder {text_encoder}")
+    own = net.state_dict()
+    matching = {k: v for k, v in state["model"].items() if k in own and own[k].shape == v.shape}
+    if not matching:
+        raise CheckpointError(f"{path}: no weights fit this network")
+    net.load_state_dict(matching, strict=False)
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path:
@@ -185,7 +206,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         return torch.stack([table[t] for t in texts])
 
     torch.manual_seed(cfg.seed)
-    net = LGrasp6DNet(encoder.dim).to(device)
+    net = LGrasp6DNet(encoder.dim, local_tokens=cfg.local_tokens).to(device)
     schedule = Schedule.linear(cfg.T, convention=cfg.schedule)  # type: ignore[arg-type]
     optim = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     rng = np.random.default_rng([cfg.seed, rank])
@@ -208,6 +229,8 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
             gen.manual_seed((cfg.seed * 1000 + rank) * 1_000_003 + step)
     elif resume:
         raise LGrasp6DError(f"--resume: no checkpoint at {ckpt_path}")
+    elif cfg.init:
+        _init_from(net, Path(cfg.init), cfg.text_encoder, encoder.dim)
     tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views) if cfg.freeze_encoder else None
     objective = Objective(net, schedule, cfg.p_uncond)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
@@ -234,12 +257,15 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         while step < cfg.max_steps:
             idx = rng.integers(0, len(pairs), cfg.batch_scenes)
             batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng, with_points=tokens is None).to(device)
-            scene_tokens = None
+            scene_tokens = local = None
             if tokens is not None:
                 view = rng.integers(0, cfg.token_views, len(idx))
-                scene_tokens = torch.stack([tokens[pairs.pairs[i].scene_id][v] for i, v in zip(idx, view)])
+                cached = [tokens[pairs.pairs[i].scene_id] for i in idx]
+                scene_tokens = torch.stack([c[0][v] for c, v in zip(cached, view)])
+                if net.local_tokens:
+                    local = torch.stack([c[1][v] for c, v in zip(cached, view)])
             total, noise, negative = model(batch.points, batch.grasps, batch.text, batch.negatives,
-                                           batch.negative_mask, generator=gen, tokens=scene_tokens)
+                                           batch.negative_mask, generator=gen, tokens=scene_tokens, local=local)
             if not torch.isfinite(total):
                 raise LGrasp6DError(f"step {step + 1}: the loss is not finite; lower --lr or keep --clip-grad on "
                                     f"and --resume from {ckpt_path}")

@@ -35,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--representation", choices=("se3", "centred"), default="se3",
                         help="diffusion space: se3 (the paper's log coordinates) or centred (rotation vector, grasp centre "
                              "relative to the scene, width)")
+    parser.add_argument("--local-tokens", action="store_true",
+                        help="add each scene token's local description (sa1/sa2 features, colour, position at its "
+                             "centroid) to the token: our addition, see MODEL_CARD.md")
+    parser.add_argument("--init", metavar="CKPT", default=None,
+                        help="start a new run from CKPT's weights (tensors that fit; new modules start fresh)")
     parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
 
 
@@ -46,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed, split=args.split, device=args.device, max_scenes=args.max_scenes,
         freeze_encoder=args.freeze_encoder, clip_grad=args.clip_grad,
         token_views=args.token_views, canonical_grasps=args.canonical_grasps,
-        representation=args.representation,
+        representation=args.representation, local_tokens=args.local_tokens, init=args.init,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")

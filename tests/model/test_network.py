@@ -100,3 +100,20 @@ def test_bad_shapes_are_input_errors():
         net.predict_noise(torch.randn(2, 4, 6), 5, torch.randn(2, 4, 64), ctx)
     with pytest.raises(InputError):
         LGrasp6DNet(30)
+
+
+def test_local_tokens_start_as_the_same_network_and_then_change_the_tokens():
+    torch.manual_seed(0)
+    base = LGrasp6DNet(64).eval()
+    net = LGrasp6DNet(64, local_tokens=True).eval()
+    net.load_state_dict(base.state_dict(), strict=False)
+    tokens, local = torch.randn(2, 128, 64), torch.randn(2, 128, 422)
+    g, t, text = torch.randn(2, 5, 7), torch.full((2, 5), 30), torch.randn(2, 1, 64)
+    same = net.predict_noise(g, t, text, net.context_from_tokens(tokens, local))
+    torch.testing.assert_close(same, base.predict_noise(g, t, text, base.context_from_tokens(tokens)))
+    torch.nn.init.normal_(net.token_local[3].weight)
+    assert not torch.allclose(net.predict_noise(g, t, text, net.context_from_tokens(tokens, local)), same)
+    with pytest.raises(InputError, match="local"):
+        net.context_from_tokens(tokens)
+    with pytest.raises(InputError, match="local"):
+        base.context_from_tokens(tokens, local)

@@ -182,3 +182,24 @@ def test_parameter_names_and_shapes_are_the_references():
     got = {k: tuple(v.shape) for k, v in PointNet2Encoder(512).state_dict().items()}
     assert got == want
     assert set(PointNet2Encoder(384).state_dict()) - set(want) == {"proj.weight", "proj.bias"}
+
+
+def test_local_descriptions_are_the_features_colour_and_position_at_each_token_centroid():
+    enc = PointNet2Encoder(384).eval()
+    pts = scene(np.random.default_rng(9))
+    with torch.no_grad():
+        plain = enc(pts, fps_start=3)
+        tokens, local = enc(pts, fps_start=3, with_local=True)
+        xyz = pts[..., :3]
+        xyz1, f1 = enc.sa1(xyz, pts, fps_start=3)
+        xyz2, f2 = enc.sa2(xyz1, f1, fps_start=3)
+    assert torch.equal(tokens, plain) and local.shape == (1, 128, 160 + 256 + 6)
+    centres = local[0, :, -3:] / 5.0 + xyz[0].mean(0)
+    for c, row in zip(centres[:16], local[0, :16]):
+        j = int(torch.cdist(c[None], xyz1[0]).argmin())
+        k = int(torch.cdist(c[None], xyz2[0]).argmin())
+        p = int(torch.cdist(c[None], xyz[0]).argmin())
+        assert float(torch.dist(xyz2[0, k], c)) < 1e-5
+        torch.testing.assert_close(row[:160], f1[0, j])
+        torch.testing.assert_close(row[160:416], f2[0, k])
+        torch.testing.assert_close(row[416:419], pts[0, p, 3:])

@@ -32,3 +32,44 @@ def test_resume_without_checkpoint_and_bad_sizes_are_clear_errors(tmp_path):
     cfg = _cfg(tmp_path, 0)
     with pytest.raises(LGrasp6DError, match="at least 1"):
         train(cfg, progress=False)
+
+
+def test_local_tokens_run_starts_from_a_checkpoint_and_loads_in_the_detector(tmp_path):
+    """--init copies every fitting tensor; the added token_local starts at zero (the same network)."""
+    import dataclasses
+
+    import torch
+
+    from model.detector import Detector
+
+    base = train(_cfg(tmp_path / "base", 1), progress=False)
+    cfg = dataclasses.replace(_cfg(tmp_path / "local", 1), local_tokens=True, freeze_encoder=True, token_views=1,
+                              init=str(base), lr=0.0, weight_decay=0.0)
+    path = train(cfg, progress=False)
+    before, after = load_checkpoint(base)["model"], load_checkpoint(path)
+    assert after["config"]["local_tokens"] is True
+    shared = [k for k in before if not k.endswith("num_batches_tracked")]
+    assert all(torch.equal(before[k], after["model"][k]) for k in shared)  # lr 0: copied, unchanged
+    assert float(after["model"]["token_local.3.weight"].abs().sum()) == 0.0
+    detector = Detector.from_checkpoint(path)
+    assert detector.net.local_tokens
+    without = Detector.from_checkpoint(base)  # same weights without the module: the same grasps
+    import numpy as np
+
+    from model.ga6d_io import Dataset
+
+    data = Dataset(str(SCENES))
+    points = data.load_points(data.scene_ids()[0])
+    a = detector.detect(points, "grasp the mug", n=8, steps=5, seed=3)
+    b = without.detect(points, "grasp the mug", n=8, steps=5, seed=3)
+    np.testing.assert_allclose(a.poses, b.poses, atol=1e-4)
+
+
+def test_init_from_a_checkpoint_of_another_width_is_a_clear_error(tmp_path):
+    import dataclasses
+
+    from model.checkpoint import save_checkpoint
+
+    bad = save_checkpoint(tmp_path / "bad.pt", {}, {"dim": 512}, "minilm")
+    with pytest.raises(LGrasp6DError, match="width 512"):
+        train(dataclasses.replace(_cfg(tmp_path / "run", 1), init=str(bad)), progress=False)
