@@ -24,6 +24,11 @@ clamps it to the gripper's range [0, 0.2021] m and returns vectors in *our* norm
 convention as the canonical log of the returned poses (|omega| <= pi, what the ground truth
 uses), so ``vectors == poses_to_vectors(poses, widths)`` for every checkpoint.
 
+Noise clamp: ``config["eps_clip"]`` (default 1.0, the reference sampler's clamp of the guided
+noise to [-1, 1]; ``null`` turns it off). With the clamp, a DDIM trajectory whose initial noise
+has a coordinate beyond ±1 cannot reach the data; our own checkpoints are trained and measured
+without it (``lgrasp6d train`` writes ``null`` unless ``--eps-clip`` is given).
+
 Determinism: one CPU ``torch.Generator`` seeded with ``seed`` drives the farthest-point sampling
 start and every sampler draw, so the same seed gives the same grasps (on the same device).
 """
@@ -177,6 +182,7 @@ class Detector:
         device: torch.device | str = "cpu",
         checkpoint: str | None = None,
         representation: str = "se3",
+        eps_clip: float | None = 1.0,
     ) -> None:
         if width_convention not in WIDTH_CONVENTIONS:
             raise InputError(f"unknown width convention {width_convention!r}")
@@ -190,6 +196,7 @@ class Detector:
         self.text_encoder = text_encoder
         self.width_convention = width_convention
         self.representation = representation
+        self.eps_clip = eps_clip
         self.checkpoint = checkpoint
 
     @classmethod
@@ -223,8 +230,11 @@ class Detector:
         representation = str(payload["config"].get("representation", "se3"))
         if representation not in REPRESENTATIONS:
             raise CheckpointError(f"{path}: unknown grasp representation {representation!r} ({'|'.join(REPRESENTATIONS)})")
+        eps_clip = payload["config"].get("eps_clip", 1.0)  # 1.0: the reference sampler's clamp
+        if eps_clip is not None and not (isinstance(eps_clip, (int, float)) and eps_clip > 0):
+            raise CheckpointError(f"{path}: eps_clip must be a positive number or null, got {eps_clip!r}")
         return cls(net, schedule, text_encoder, width_convention=width, device=dev, checkpoint=str(path),
-                   representation=representation)
+                   representation=representation, eps_clip=None if eps_clip is None else float(eps_clip))
 
     # -- conversions ------------------------------------------------------------------------------
     def _to_grasps(self, g: torch.Tensor, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -338,6 +348,7 @@ class Detector:
                 npg=npg,
                 negative_mode=negative_mode,
                 user_negatives=users,
+                eps_clip=self.eps_clip,
                 generator=generator,
                 callback=step_callback,
                 every=int(every),

@@ -145,6 +145,7 @@ class Losses:
     total: torch.Tensor
     noise: torch.Tensor
     negative: torch.Tensor
+    ground: torch.Tensor | None = None
 
 
 def training_loss(
@@ -161,6 +162,8 @@ def training_loss(
     weights: tuple[float, float] = (0.9, 0.1),
     squared: bool = True,
     context: SceneContext | None = None,
+    token_targets: torch.Tensor | None = None,
+    ground_weight: float = 0.0,
 ) -> Losses:
     """0.9 * noise MSE + 0.1 * min over the scene's other prompts of ||t~ - t_i||^2.
 
@@ -170,6 +173,12 @@ def training_loss(
     negatives add nothing to the negative term. Each grasp draws t in 1..T and drops the prompt
     with probability ``p_uncond``. ``squared=False`` is the reference code's plain L2 distance.
     ``context`` replaces encoding ``points`` when the scene encoder is frozen and its tokens cached.
+
+    ``token_targets`` ``(B, n)`` (True where a scene token lies on the prompted object) adds our
+    grounding term, weighted ``ground_weight``: ``-log`` of the attention mass, averaged over the
+    heads, that each prompted query puts on those tokens. It tells the cross-attention directly
+    which tokens the prompt names, a signal the noise loss gives only weakly and slowly; rows with
+    the prompt dropped or no token on the object add nothing.
     """
     B, G, _ = g0.shape
     device = g0.device
@@ -179,8 +188,15 @@ def training_loss(
     noise = _randn((B, G, GRASP_DIM), generator, device, g0.dtype)
     keep = (torch.rand((B, G, 1), generator=generator, device=_gen_device(generator, device)) >= p_uncond).to(device)
     g_t = schedule.q_sample(g0, t, noise)
-    eps = net.predict_noise(g_t, t, text.unsqueeze(1), context, text_mask=keep.to(text.dtype))
+    grounded = token_targets is not None and ground_weight > 0
+    out = net.predict_noise(g_t, t, text.unsqueeze(1), context, text_mask=keep.to(text.dtype), with_attention=grounded)
+    eps, attention = out if grounded else (out, None)
     noise_loss = torch.mean((eps - noise) ** 2)
+    ground_loss = None
+    if grounded:
+        mass = (attention.mean(1) * token_targets.unsqueeze(1).to(attention.dtype)).sum(-1)  # (B, G)
+        rows = keep.squeeze(-1) & token_targets.any(-1, keepdim=True)
+        ground_loss = -torch.log(mass[rows].clamp_min(1e-6)).mean() if bool(rows.any()) else mass.sum() * 0.0
 
     predicted = net.negative_embedding(context, text)  # (B, D)
     dist = (predicted.unsqueeze(1) - negatives).pow(2).sum(-1)  # (B, M)
@@ -190,7 +206,10 @@ def training_loss(
     has = negatives_mask.any(1)
     negative_loss = dist[has].mean() if bool(has.any()) else predicted.sum() * 0.0
     total = weights[0] * noise_loss + weights[1] * negative_loss
-    return Losses(total, noise_loss.detach(), negative_loss.detach())
+    if ground_loss is not None:
+        total = total + ground_weight * ground_loss
+        ground_loss = ground_loss.detach()
+    return Losses(total, noise_loss.detach(), negative_loss.detach(), ground_loss)
 
 
 def _gen_device(generator: torch.Generator | None, device: torch.device) -> torch.device:

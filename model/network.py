@@ -162,14 +162,24 @@ class LGrasp6DNet(nn.Module):
         fused = torch.cat([self.grasp_encoder(g_t) + text, self.time_encoder(step)], -1)
         return self.grasp_pos_prompt_time_net(fused)
 
-    def attend(self, query: torch.Tensor, context: SceneContext) -> torch.Tensor:
-        """Cross-attention of ``query`` ``(B, G, D)`` over each scene's cached keys/values -> ``(B, G, D)``."""
+    def attend(
+        self, query: torch.Tensor, context: SceneContext, with_weights: bool = False
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """Cross-attention of ``query`` ``(B, G, D)`` over each scene's cached keys/values -> ``(B, G, D)``.
+
+        ``with_weights`` also returns the attention weights ``(B, heads, G, n)`` (training's grounding loss).
+        """
         B, G, D = query.shape
         attn = self.cross_attention
         w_q, b_q = attn.in_proj_weight[:D], attn.in_proj_bias[:D]
         q = F.linear(query, w_q, b_q).view(B, G, self.heads, D // self.heads).transpose(1, 2)
-        out = F.scaled_dot_product_attention(q, context.keys, context.values)
-        return attn.out_proj(out.transpose(1, 2).reshape(B, G, D))
+        if with_weights:
+            weights = torch.softmax(q @ context.keys.transpose(-1, -2) / math.sqrt(D // self.heads), -1)
+            out = weights @ context.values
+        else:
+            out = F.scaled_dot_product_attention(q, context.keys, context.values)
+        out = attn.out_proj(out.transpose(1, 2).reshape(B, G, D))
+        return (out, weights) if with_weights else out
 
     def predict_noise(
         self,
@@ -178,12 +188,14 @@ class LGrasp6DNet(nn.Module):
         text: torch.Tensor,
         context: SceneContext,
         text_mask: torch.Tensor | None = None,
-    ) -> torch.Tensor:
+        with_attention: bool = False,
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Predicted noise ``(B, G, 7)`` for grasps ``g_t`` ``(B, G, 7)`` in ``context``'s ``B`` scenes.
 
         ``step`` ``(B, G)`` (or broadcastable) is the diffusion step t in 1..T; ``text`` ``(B, G, D)``
         (or ``(B, 1, D)``) the prompt embedding; ``text_mask`` (broadcastable to ``(B, G, 1)``,
-        1 keep / 0 drop) multiplies it, as the reference drops the prompt.
+        1 keep / 0 drop) multiplies it, as the reference drops the prompt. ``with_attention`` also
+        returns the cross-attention weights ``(B, heads, G, n)``.
         """
         if g_t.dim() != 3 or g_t.shape[0] != context.batch or g_t.shape[-1] != GRASP_DIM:
             raise InputError(f"grasps must be (B={context.batch}, G, 7), got {tuple(g_t.shape)}")
@@ -191,4 +203,7 @@ class LGrasp6DNet(nn.Module):
             text = text * text_mask
         step = torch.as_tensor(step, device=g_t.device).expand(g_t.shape[:-1])
         q = self.query(g_t, step, text)
+        if with_attention:
+            out, weights = self.attend(q, context, with_weights=True)
+            return self.final_net(out + q), weights
         return self.final_net(self.attend(q, context) + q)

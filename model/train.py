@@ -33,7 +33,7 @@ from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.network import LGrasp6DNet
 from model.text_encoder import get_text_encoder
-from model.grasp import REPRESENTATIONS
+from model.grasp import REPRESENTATIONS, TRANSLATION_SCALE
 from model.train_data import PairDataset
 
 CHECKPOINT_NAME = "last.pt"
@@ -42,17 +42,20 @@ CHECKPOINT_NAME = "last.pt"
 class Objective(torch.nn.Module):
     """The loss as a module's forward, so DistributedDataParallel sees the call and syncs gradients."""
 
-    def __init__(self, net: LGrasp6DNet, schedule: Schedule, p_uncond: float) -> None:
+    def __init__(self, net: LGrasp6DNet, schedule: Schedule, p_uncond: float, ground_weight: float = 0.0) -> None:
         super().__init__()
         self.net = net
         self.schedule = schedule
         self.p_uncond = p_uncond
+        self.ground_weight = ground_weight
 
-    def forward(self, points, grasps, text, negatives, negative_mask, generator=None, tokens=None, local=None):
+    def forward(self, points, grasps, text, negatives, negative_mask, generator=None, tokens=None, local=None,
+                token_targets=None):
         context = None if tokens is None else self.net.context_from_tokens(tokens, local)
         losses = training_loss(self.net, self.schedule, points, grasps, text, negatives, negative_mask,
-                               generator=generator, p_uncond=self.p_uncond, context=context)
-        return losses.total, losses.noise, losses.negative
+                               generator=generator, p_uncond=self.p_uncond, context=context,
+                               token_targets=token_targets, ground_weight=self.ground_weight)
+        return losses.total, losses.noise, losses.negative, losses.ground
 
 
 @dataclass
@@ -83,12 +86,14 @@ class TrainConfig:
     representation: str = "se3"
     local_tokens: bool = False
     init: str | None = None
+    ground_weight: float = 0.0
+    eps_clip: float | None = None
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
     """The checkpoint ``config`` every loader reads (dim, T, schedule, width convention)."""
     return {"dim": dim, "T": cfg.T, "schedule": cfg.schedule, "width": "normalized", "representation": cfg.representation,
-            "local_tokens": cfg.local_tokens, "train": asdict(cfg)}
+            "local_tokens": cfg.local_tokens, "eps_clip": cfg.eps_clip, "train": asdict(cfg)}
 
 
 def _distributed() -> tuple[int, int]:
@@ -158,6 +163,25 @@ def _frozen_tokens(
     return out
 
 
+def _token_targets(pairs: PairDataset, tokens: dict[str, tuple[torch.Tensor, torch.Tensor | None]]) -> list[torch.Tensor]:
+    """Per pair ``(views, n)`` bool: which cached tokens' centroids are points of the prompted object.
+
+    A token's centroid is one of the scene's input points; its position is the last three channels
+    of its local description (``5 (c - mean)``), so membership is a lookup within 1 mm.
+    """
+    out = []
+    for pair in pairs.pairs:
+        xyz = torch.from_numpy(pairs.points(pair.scene_id)[:, :3])
+        local = tokens[pair.scene_id][1].cpu()
+        centres = local[..., -3:] / TRANSLATION_SCALE + xyz.mean(0)  # (views, n, 3)
+        on = xyz[torch.from_numpy(pairs.mask(pair))]
+        if len(on) == 0:
+            out.append(torch.zeros(centres.shape[:2], dtype=torch.bool))
+            continue
+        out.append(torch.cdist(centres, on.unsqueeze(0).expand(len(centres), -1, -1)).amin(-1) < 1e-3)
+    return out
+
+
 def _init_from(net: LGrasp6DNet, path: Path, text_encoder: str, dim: int) -> None:
     """Start a new run from ``path``'s weights: every tensor whose name and shape match is copied.
 
@@ -180,6 +204,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
         raise LGrasp6DError(f"unknown grasp representation {cfg.representation!r} ({'|'.join(REPRESENTATIONS)})")
     if min(cfg.max_steps, cfg.batch_scenes, cfg.grasps_per_scene, cfg.token_views) < 1:
         raise LGrasp6DError("--max-steps, --batch-scenes, --grasps-per-scene and --token-views must be at least 1")
+    if cfg.ground_weight < 0:
+        raise LGrasp6DError(f"--ground-weight must be >= 0, got {cfg.ground_weight}")
+    if cfg.ground_weight > 0 and not (cfg.freeze_encoder and cfg.local_tokens):
+        raise LGrasp6DError("--ground-weight needs --freeze-encoder and --local-tokens (token positions are cached with them)")
+    if cfg.eps_clip is not None and not cfg.eps_clip > 0:
+        raise LGrasp6DError(f"--eps-clip must be > 0, got {cfg.eps_clip}")
     rank, world = _distributed()
     device = _device(cfg.device, rank)
     # Weight decay drives some weights and Adam moments into the subnormal range, where x86 float
@@ -232,7 +262,8 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
     elif cfg.init:
         _init_from(net, Path(cfg.init), cfg.text_encoder, encoder.dim)
     tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views) if cfg.freeze_encoder else None
-    objective = Objective(net, schedule, cfg.p_uncond)
+    targets = _token_targets(pairs, tokens) if cfg.ground_weight > 0 else None
+    objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -257,15 +288,18 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         while step < cfg.max_steps:
             idx = rng.integers(0, len(pairs), cfg.batch_scenes)
             batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng, with_points=tokens is None).to(device)
-            scene_tokens = local = None
+            scene_tokens = local = token_targets = None
             if tokens is not None:
                 view = rng.integers(0, cfg.token_views, len(idx))
                 cached = [tokens[pairs.pairs[i].scene_id] for i in idx]
                 scene_tokens = torch.stack([c[0][v] for c, v in zip(cached, view)])
                 if net.local_tokens:
                     local = torch.stack([c[1][v] for c, v in zip(cached, view)])
-            total, noise, negative = model(batch.points, batch.grasps, batch.text, batch.negatives,
-                                           batch.negative_mask, generator=gen, tokens=scene_tokens, local=local)
+                if targets is not None:
+                    token_targets = torch.stack([targets[i][v] for i, v in zip(idx, view)]).to(device)
+            total, noise, negative, ground = model(batch.points, batch.grasps, batch.text, batch.negatives,
+                                                   batch.negative_mask, generator=gen, tokens=scene_tokens, local=local,
+                                                   token_targets=token_targets)
             if not torch.isfinite(total):
                 raise LGrasp6DError(f"step {step + 1}: the loss is not finite; lower --lr or keep --clip-grad on "
                                     f"and --resume from {ckpt_path}")
@@ -279,6 +313,8 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
             if rank == 0 and (step % cfg.log_every == 0 or step == cfg.max_steps):
                 row = {"step": step, "loss": float(total.detach()), "noise": float(noise),
                        "negative": float(negative), "seconds": round(time.perf_counter() - start, 3)}
+                if ground is not None:
+                    row["ground"] = float(ground)
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps(row) + "\n")
                 bar.set_postfix(loss=f"{row['loss']:.4f}", noise=f"{row['noise']:.4f}", neg=f"{row['negative']:.4f}")

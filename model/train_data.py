@@ -70,6 +70,7 @@ class PairDataset:
         self.dataset = dataset
         self.pairs: list[Pair] = []
         self._points: dict[str, np.ndarray] = {}
+        self._masks: dict[tuple[str, int], np.ndarray] = {}
         ids = split_ids(dataset.scene_ids(), split)
         for sid in ids[:max_scenes] if max_scenes else ids:
             files = dataset.files(sid)
@@ -86,6 +87,8 @@ class PairDataset:
                 else:
                     vectors = poses_to_vectors(poses, g.widths).astype(np.float32)
                 self.pairs.append(Pair(sid, i, scene.prompts[i], others, vectors))
+                if i in scene.masks:
+                    self._masks[(sid, i)] = np.asarray(scene.masks[i], bool)
             self._points[sid] = scene.points.astype(np.float32)
         if not self.pairs:
             raise LGrasp6DError(f"{dataset.root}: no scene in the {split} split has a point cloud, prompts and grasps")
@@ -100,6 +103,12 @@ class PairDataset:
 
     def points(self, scene_id: str) -> np.ndarray:
         return self._points[scene_id]
+
+    def mask(self, pair: Pair) -> np.ndarray:
+        """The prompted object's point mask ``(N,)`` bool (all False when the scene has none for it)."""
+        mask = self._masks.get((pair.scene_id, pair.obj))
+        n = len(self._points[pair.scene_id])
+        return mask if mask is not None and mask.shape == (n,) else np.zeros(n, bool)
 
     def batch(
         self,

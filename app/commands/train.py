@@ -40,6 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "centroid) to the token: our addition, see MODEL_CARD.md")
     parser.add_argument("--init", metavar="CKPT", default=None,
                         help="start a new run from CKPT's weights (tensors that fit; new modules start fresh)")
+    parser.add_argument("--ground-weight", type=float, default=d.ground_weight,
+                        help="weight of the grounding loss: attention on the prompted object's tokens (default 0, "
+                             "off; needs --freeze-encoder and --local-tokens)")
+    parser.add_argument("--eps-clip", type=float, default=None,
+                        help="clamp the guided noise to [-C, C] when sampling this checkpoint (default: no clamp; "
+                             "the reference clamps at 1)")
     parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
 
 
@@ -52,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         freeze_encoder=args.freeze_encoder, clip_grad=args.clip_grad,
         token_views=args.token_views, canonical_grasps=args.canonical_grasps,
         representation=args.representation, local_tokens=args.local_tokens, init=args.init,
+        ground_weight=args.ground_weight, eps_clip=args.eps_clip,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")

@@ -178,3 +178,27 @@ def test_a_centred_checkpoint_returns_poses_around_the_scene(tmp_path):
     with pytest.raises(Exception, match="representation"):
         Detector.from_checkpoint(tmp_path / "b.pt")
     assert centred_to_poses is not None
+
+
+def test_the_noise_clamp_comes_from_the_checkpoint(tmp_path, points, monkeypatch):
+    """Old and converted checkpoints keep the reference clamp (1.0); ``eps_clip: null`` turns it off."""
+    import model.detector as detector_module
+
+    seen = []
+    real = detector_module.sample
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["eps_clip"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(detector_module, "sample", spy)
+    cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}
+    state = LGrasp6DNet(384).state_dict()
+    for value, want in ((None, None), (0.5, 0.5)):
+        path = save_checkpoint(tmp_path / f"{value}.pt", state, {**cfg, "eps_clip": value}, "minilm")
+        Detector.from_checkpoint(path).detect(points, "grasp the mug", n=4, steps=2)
+        assert seen[-1] == want
+    Detector.from_checkpoint(save_checkpoint(tmp_path / "old.pt", state, cfg, "minilm")).detect(points, "a mug", n=4, steps=2)
+    assert seen[-1] == 1.0
+    with pytest.raises(CheckpointError, match="eps_clip"):
+        Detector.from_checkpoint(save_checkpoint(tmp_path / "bad.pt", state, {**cfg, "eps_clip": -1}, "minilm"))

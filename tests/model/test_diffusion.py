@@ -277,6 +277,37 @@ def test_training_loss_terms(small, monkeypatch):
     torch.testing.assert_close(l2.negative, want_neg.sqrt().detach())
 
 
+def test_grounding_loss_is_the_attention_mass_on_the_prompted_objects_tokens(small):
+    _, _, s = small
+    torch.manual_seed(2)
+    net = LGrasp6DNet(32)
+    ctx = net.context_from_tokens(torch.randn(2, 128, 32))
+    text, g0 = torch.randn(2, 32), torch.randn(2, 8, 7)
+    negatives, mask = torch.randn(2, 1, 32), torch.ones(2, 1, dtype=torch.bool)
+    targets = torch.zeros(2, 128, dtype=torch.bool)
+    targets[0, :5] = True  # scene 1: no token on the object, so it adds nothing
+    gen = lambda: torch.Generator().manual_seed(4)  # noqa: E731
+    plain = training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx)
+    out = training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx,
+                        token_targets=targets, ground_weight=0.5)
+    assert plain.ground is None
+    torch.testing.assert_close(out.noise, plain.noise)  # the same draws, the same noise prediction
+    # by hand: replay the draws, take the attention weights, the mass on tokens 0..4 of scene 0
+    g = gen()
+    t = torch.randint(1, s.T + 1, (2, 8), generator=g)
+    noise = torch.randn((2, 8, 7), generator=g)
+    keep = torch.rand((2, 8, 1), generator=g) >= 0.1
+    _, att = net.predict_noise(s.q_sample(g0, t, noise), t, text.unsqueeze(1), ctx, text_mask=keep.float(),
+                               with_attention=True)
+    mass = att.mean(1)[0, :, :5].sum(-1)
+    want = -torch.log(mass[keep[0, :, 0]]).mean()
+    torch.testing.assert_close(out.ground, want.detach())
+    torch.testing.assert_close(out.total.detach(), 0.9 * out.noise + 0.1 * out.negative + 0.5 * out.ground)
+    out.total.backward()
+    grad = net.cross_attention.in_proj_weight.grad
+    assert grad is not None and grad.abs().sum() > 0
+
+
 def test_training_drops_the_prompt_at_p(small, monkeypatch):
     _, _, s = small
     net = LGrasp6DNet(32)
@@ -285,9 +316,9 @@ def test_training_drops_the_prompt_at_p(small, monkeypatch):
     masks = []
     real = net.predict_noise
 
-    def spy(g, t, text, context, text_mask=None):
+    def spy(g, t, text, context, text_mask=None, **kw):
         masks.append(text_mask)
-        return real(g, t, text, context, text_mask)
+        return real(g, t, text, context, text_mask, **kw)
 
     monkeypatch.setattr(net, "predict_noise", spy)
     g0 = torch.randn(1, 20000, 7)

@@ -73,3 +73,41 @@ def test_init_from_a_checkpoint_of_another_width_is_a_clear_error(tmp_path):
     bad = save_checkpoint(tmp_path / "bad.pt", {}, {"dim": 512}, "minilm")
     with pytest.raises(LGrasp6DError, match="width 512"):
         train(dataclasses.replace(_cfg(tmp_path / "run", 1), init=str(bad)), progress=False)
+
+
+def test_grounding_run_logs_its_loss_and_needs_cached_local_tokens(tmp_path):
+    import dataclasses
+
+    cfg = dataclasses.replace(_cfg(tmp_path / "g", 2), local_tokens=True, freeze_encoder=True, token_views=1,
+                              ground_weight=0.2, representation="centred")
+    path = train(cfg, progress=False)
+    rows = [json.loads(line) for line in (tmp_path / "g" / "log.jsonl").read_text().splitlines()]
+    assert all(r["ground"] > 0 for r in rows)
+    config = load_checkpoint(path)["config"]
+    assert config["eps_clip"] is None and config["local_tokens"] is True
+    with pytest.raises(LGrasp6DError, match="--freeze-encoder and --local-tokens"):
+        train(dataclasses.replace(cfg, freeze_encoder=False), progress=False)
+    with pytest.raises(LGrasp6DError, match="eps-clip"):
+        train(dataclasses.replace(cfg, eps_clip=0.0), progress=False)
+
+
+def test_token_targets_mark_the_tokens_whose_centroid_is_a_point_of_the_prompted_object():
+    import numpy as np
+    import torch
+
+    from model.ga6d_io import Dataset
+    from model.network import LGrasp6DNet
+    from model.train import _frozen_tokens, _token_targets
+    from model.train_data import PairDataset
+
+    pairs = PairDataset(Dataset(str(SCENES)), "all", max_scenes=1)
+    net = LGrasp6DNet(384, local_tokens=True)
+    tokens = _frozen_tokens(net, pairs, torch.device("cpu"), seed=0, views=2)
+    targets = _token_targets(pairs, tokens)
+    assert len(targets) == len(pairs) and all(t.shape == (2, 128) for t in targets)
+    for pair, target in zip(pairs.pairs, targets):
+        xyz = pairs.points(pair.scene_id)[:, :3]
+        centres = tokens[pair.scene_id][1][..., -3:].numpy() / 5.0 + xyz.mean(0)
+        nearest = np.linalg.norm(centres[..., None, :] - xyz, axis=-1).argmin(-1)  # (2, 128) input point
+        np.testing.assert_array_equal(target.numpy(), pairs.mask(pair)[nearest])
+    assert sum(int(t.sum()) for t in targets) > 0
