@@ -34,6 +34,7 @@ from model.ga6d_io import Dataset
 from model.network import LGrasp6DNet
 from model.text_encoder import get_text_encoder
 from model.grasp import REPRESENTATIONS, TRANSLATION_SCALE
+from model.token_cache import TokenCache, encoder_key, scene_generator
 from model.train_data import PairDataset
 
 CHECKPOINT_NAME = "last.pt"
@@ -88,6 +89,7 @@ class TrainConfig:
     init: str | None = None
     ground_weight: float = 0.0
     eps_clip: float | None = None
+    token_cache: str | None = None
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
@@ -142,7 +144,7 @@ def _plot(log_path: Path, png: Path) -> None:
 
 @torch.no_grad()
 def _frozen_tokens(
-    net: LGrasp6DNet, pairs: PairDataset, device: torch.device, seed: int, views: int
+    net: LGrasp6DNet, pairs: PairDataset, device: torch.device, seed: int, views: int, cache_dir: str | None = None
 ) -> dict[str, tuple[torch.Tensor, torch.Tensor | None]]:
     """Freeze the scene encoder (eval mode, no gradient) and encode every training scene ``views`` times.
 
@@ -151,15 +153,25 @@ def _frozen_tokens(
     random point, at inference too, so each scene is cached under several random starts and a
     step picks one: the denoiser never learns one fixed set of centroids. With ``local_tokens``
     the tokens' local descriptions are cached with them (``token_local`` itself keeps learning).
+    ``cache_dir`` keeps the encodings on disk (:mod:`model.token_cache`) for later runs.
     """
     net.scene_encoder.eval()
     net.scene_encoder.requires_grad_(False)
-    gen = torch.Generator().manual_seed(seed)
+    cache = None
+    if cache_dir:
+        cache = TokenCache(cache_dir, encoder_key(net.scene_encoder, local=net.local_tokens, views=views, seed=seed))
     out = {}
     ids = list(dict.fromkeys(p.scene_id for p in pairs.pairs))
     for sid in tqdm(ids, desc="encode scenes", unit="scene", disable=len(ids) < 20 or not sys.stderr.isatty(), file=sys.stderr):
-        points = torch.from_numpy(pairs.points(sid)).unsqueeze(0).to(device).expand(views, -1, -1)
-        out[sid] = net.encode_tokens(points, generator=gen)  # (views, 128, D), (views, 128, C) or None
+        cloud = pairs.points(sid)
+        hit = cache.get(sid, cloud) if cache is not None else None
+        if hit is not None:
+            out[sid] = (hit[0].to(device), None if hit[1] is None else hit[1].to(device))
+            continue
+        points = torch.from_numpy(cloud).unsqueeze(0).to(device).expand(views, -1, -1)
+        out[sid] = net.encode_tokens(points, generator=scene_generator(seed, sid))  # (views, 128, D), (views, 128, C)|None
+        if cache is not None:
+            cache.put(sid, cloud, out[sid])
     return out
 
 
@@ -261,7 +273,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         raise LGrasp6DError(f"--resume: no checkpoint at {ckpt_path}")
     elif cfg.init:
         _init_from(net, Path(cfg.init), cfg.text_encoder, encoder.dim)
-    tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views) if cfg.freeze_encoder else None
+    tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views, cfg.token_cache) if cfg.freeze_encoder else None
     targets = _token_targets(pairs, tokens) if cfg.ground_weight > 0 else None
     objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective

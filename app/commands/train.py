@@ -46,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eps-clip", type=float, default=None,
                         help="clamp the guided noise to [-C, C] when sampling this checkpoint (default: no clamp; "
                              "the reference clamps at 1)")
+    parser.add_argument("--token-cache", metavar="DIR", default=None,
+                        help="with --freeze-encoder: keep the scenes' encodings in DIR for later runs with the same "
+                             "encoder, views and seed")
     parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
 
 
@@ -58,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         freeze_encoder=args.freeze_encoder, clip_grad=args.clip_grad,
         token_views=args.token_views, canonical_grasps=args.canonical_grasps,
         representation=args.representation, local_tokens=args.local_tokens, init=args.init,
-        ground_weight=args.ground_weight, eps_clip=args.eps_clip,
+        ground_weight=args.ground_weight, eps_clip=args.eps_clip, token_cache=args.token_cache,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")

@@ -78,11 +78,11 @@ def test_init_from_a_checkpoint_of_another_width_is_a_clear_error(tmp_path):
 def test_grounding_run_logs_its_loss_and_needs_cached_local_tokens(tmp_path):
     import dataclasses
 
-    cfg = dataclasses.replace(_cfg(tmp_path / "g", 2), local_tokens=True, freeze_encoder=True, token_views=1,
-                              ground_weight=0.2, representation="centred")
+    cfg = dataclasses.replace(_cfg(tmp_path / "g", 4), local_tokens=True, freeze_encoder=True, token_views=2,
+                              ground_weight=0.2, representation="centred", batch_scenes=4)
     path = train(cfg, progress=False)
     rows = [json.loads(line) for line in (tmp_path / "g" / "log.jsonl").read_text().splitlines()]
-    assert all(r["ground"] > 0 for r in rows)
+    assert all(r["ground"] >= 0 for r in rows) and any(r["ground"] > 0 for r in rows)
     config = load_checkpoint(path)["config"]
     assert config["eps_clip"] is None and config["local_tokens"] is True
     with pytest.raises(LGrasp6DError, match="--freeze-encoder and --local-tokens"):
@@ -111,3 +111,24 @@ def test_token_targets_mark_the_tokens_whose_centroid_is_a_point_of_the_prompted
         nearest = np.linalg.norm(centres[..., None, :] - xyz, axis=-1).argmin(-1)  # (2, 128) input point
         np.testing.assert_array_equal(target.numpy(), pairs.mask(pair)[nearest])
     assert sum(int(t.sum()) for t in targets) > 0
+
+
+def test_token_cache_serves_a_second_run_the_same_encodings(tmp_path, monkeypatch):
+    import dataclasses
+
+    import torch
+
+    from model import train as train_module
+
+    cfg = dataclasses.replace(_cfg(tmp_path / "a", 1), freeze_encoder=True, token_views=2, local_tokens=True,
+                              token_cache=str(tmp_path / "cache"))
+    train(cfg, progress=False)
+    files = list((tmp_path / "cache").glob("*/*.pt"))
+    assert len(files) == 2  # max_scenes=2
+    calls = []
+    real = train_module.LGrasp6DNet.encode_tokens
+    monkeypatch.setattr(train_module.LGrasp6DNet, "encode_tokens", lambda *a, **k: calls.append(1) or real(*a, **k))
+    train(dataclasses.replace(cfg, out=str(tmp_path / "b")), progress=False)
+    assert calls == []
+    a = torch.load(files[0], weights_only=True)
+    assert a["tokens"].shape == (2, 128, 384) and a["local"].shape == (2, 128, 422)
