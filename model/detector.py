@@ -191,6 +191,8 @@ class Detector:
         if text_encoder.dim != net.dim:
             raise InputError(f"text encoder {text_encoder.name!r} is {text_encoder.dim}-D, the network {net.dim}-D")
         self.device = torch.device(device)
+        if net.anchor:
+            net.set_schedule(schedule.alpha_bars)
         self.net = net.to(self.device).eval()
         self.schedule = schedule
         self.text_encoder = text_encoder
@@ -216,7 +218,10 @@ class Detector:
         payload = load_checkpoint(path, text_encoder=None if text_encoder is None else text_encoder.name)
         name = payload["text_encoder"]
         dim, T, schedule_name, width = _check_config(path, payload["config"], name)
-        net = LGrasp6DNet(dim, local_tokens=bool(payload["config"].get("local_tokens", False)))
+        local, anchor = (bool(payload["config"].get(k, False)) for k in ("local_tokens", "anchor"))
+        if anchor and (not local or payload["config"].get("representation") != "centred"):
+            raise CheckpointError(f"{path}: an anchored checkpoint must have local tokens and the centred representation")
+        net = LGrasp6DNet(dim, local_tokens=local, anchor=anchor)
         try:
             net.load_state_dict(payload["model"], strict=True)
         except (RuntimeError, KeyError, TypeError) as exc:

@@ -16,6 +16,11 @@ the ``noise_predictor.`` prefix; 384 for MiniLM):
   Linear(422, D), LayerNorm, ReLU, Linear(D, D) on each token's local description (its centroid's
   ``sa1``/``sa2`` features, colour and position, :class:`~model.pointnet2.PointNet2Encoder`),
   added to the token. The last layer starts at zero, so a network without it is the same network.
+* ``anchor`` (our addition; needs ``local_tokens`` and the schedule, :meth:`LGrasp6DNet.set_schedule`):
+  the grasp-centre part of the predicted noise is the exact noise predictor of a Gaussian prior
+  N(p, ANCHOR_SPREAD^2) around ``p``, the attention-weighted position of the tokens the query
+  attends to, plus ``final_net``'s output as a residual. The network then has to *find* the
+  object (attention), not also learn to turn a position into noise at every step.
 
 The scene is encoded once (:meth:`LGrasp6DNet.encode_scene`) into a :class:`SceneContext` that also
 holds the attention keys and values, projected once with the packed ``in_proj`` weights of the
@@ -38,6 +43,8 @@ from model.pointnet2 import LOCAL_CHANNELS, PointNet2Encoder
 GRASP_DIM = 7
 TIME_DIM = 64
 HEADS = 4
+CENTRE = slice(3, 6)  # the grasp-centre coordinates of the centred representation
+ANCHOR_SPREAD = 0.2  # prior std of a grasp centre around its anchor, centred units (5x metres): 4 cm
 
 
 class SinusoidalTimeEmbedding(nn.Module):
@@ -85,6 +92,7 @@ class SceneContext:
     keys: torch.Tensor
     values: torch.Tensor
     mean: torch.Tensor
+    positions: torch.Tensor | None = None  # (B, n, 3) token centroids, centred units (local tokens only)
 
     @property
     def batch(self) -> int:
@@ -94,10 +102,14 @@ class SceneContext:
 class LGrasp6DNet(nn.Module):
     """The denoising network eps(g_t, S, t, step) and the negative prompt head t~(S, t)."""
 
-    def __init__(self, dim: int = 384, heads: int = HEADS, local_tokens: bool = False) -> None:
+    def __init__(self, dim: int = 384, heads: int = HEADS, local_tokens: bool = False, anchor: bool = False) -> None:
         super().__init__()
         if dim % heads:
             raise InputError(f"width {dim} is not divisible by {heads} attention heads")
+        if anchor and not local_tokens:
+            raise InputError("anchor needs local_tokens (the token positions)")
+        self.anchor = anchor
+        self.register_buffer("alpha_bars", None, persistent=False)
         self.dim = dim
         self.heads = heads
         self.local_tokens = local_tokens
@@ -112,6 +124,10 @@ class LGrasp6DNet(nn.Module):
             self.token_local = _mlp(LOCAL_CHANNELS, dim, dim)
             nn.init.zeros_(self.token_local[3].weight)
             nn.init.zeros_(self.token_local[3].bias)
+
+    def set_schedule(self, alpha_bars: torch.Tensor) -> None:
+        """The schedule's alpha_bar_t ``(T + 1,)``, which ``anchor`` needs to turn a position into noise."""
+        self.alpha_bars = alpha_bars.detach().to(torch.float32).to(self.final_net[0].weight.device)
 
     # -- once per scene -------------------------------------------------------------------------
     def encode_scene(
@@ -150,7 +166,8 @@ class LGrasp6DNet(nn.Module):
         split = (B, n, self.heads, D // self.heads)
         keys = F.linear(tokens, w_k, b_k).view(split).transpose(1, 2)
         values = F.linear(tokens, w_v, b_v).view(split).transpose(1, 2)
-        return SceneContext(tokens, keys, values, tokens.mean(1))
+        positions = None if local is None else local[..., -3:]
+        return SceneContext(tokens, keys, values, tokens.mean(1), positions)
 
     def negative_embedding(self, context: SceneContext, text: torch.Tensor) -> torch.Tensor:
         """The learned negative prompt t~ = negative_net(mean(tokens) - t) ``(B, D)`` for ``text`` ``(B, D)``."""
@@ -203,7 +220,25 @@ class LGrasp6DNet(nn.Module):
             text = text * text_mask
         step = torch.as_tensor(step, device=g_t.device).expand(g_t.shape[:-1])
         q = self.query(g_t, step, text)
-        if with_attention:
-            out, weights = self.attend(q, context, with_weights=True)
-            return self.final_net(out + q), weights
-        return self.final_net(self.attend(q, context) + q)
+        if not (with_attention or self.anchor):
+            return self.final_net(self.attend(q, context) + q)
+        out, weights = self.attend(q, context, with_weights=True)
+        eps = self.final_net(out + q)
+        if self.anchor:
+            eps = self._anchored(eps, g_t, step, weights, context)
+        return (eps, weights) if with_attention else eps
+
+    def _anchored(self, eps: torch.Tensor, g_t: torch.Tensor, step: torch.Tensor, weights: torch.Tensor,
+                  context: SceneContext) -> torch.Tensor:
+        """Add to the centre coordinates the noise predictor of N(p, s^2), ``p`` the attended token position.
+
+        For data N(p, s^2) the posterior-mean noise is ``sqrt(1-ab) (g_t - sqrt(ab) p) / (ab s^2 + 1 - ab)``.
+        """
+        if self.alpha_bars is None:
+            raise InputError("an anchored network needs its schedule: call set_schedule(schedule.alpha_bars)")
+        if context.positions is None:
+            raise InputError("an anchored network needs the tokens' positions (local descriptions)")
+        anchor = weights.mean(1) @ context.positions  # (B, G, 3)
+        ab = self.alpha_bars[step.long()].unsqueeze(-1)
+        prior = (1 - ab).sqrt() * (g_t[..., CENTRE] - ab.sqrt() * anchor) / (ab * ANCHOR_SPREAD**2 + 1 - ab)
+        return torch.cat([eps[..., :3], eps[..., CENTRE] + prior, eps[..., 6:]], -1)

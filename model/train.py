@@ -90,12 +90,13 @@ class TrainConfig:
     ground_weight: float = 0.0
     eps_clip: float | None = None
     token_cache: str | None = None
+    anchor: bool = False
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
     """The checkpoint ``config`` every loader reads (dim, T, schedule, width convention)."""
     return {"dim": dim, "T": cfg.T, "schedule": cfg.schedule, "width": "normalized", "representation": cfg.representation,
-            "local_tokens": cfg.local_tokens, "eps_clip": cfg.eps_clip, "train": asdict(cfg)}
+            "local_tokens": cfg.local_tokens, "anchor": cfg.anchor, "eps_clip": cfg.eps_clip, "train": asdict(cfg)}
 
 
 def _distributed() -> tuple[int, int]:
@@ -199,6 +200,8 @@ def _init_from(net: LGrasp6DNet, path: Path, text_encoder: str, dim: int) -> Non
 
     Modules the checkpoint lacks (``token_local`` when adding local tokens to a trained model) keep
     their fresh initialisation; a checkpoint that shares nothing with the network is an error.
+    Adding ``anchor`` to a model trained without it zeroes ``final_net``'s centre outputs, which
+    then become a residual on the anchor's prior (otherwise both would predict the same noise).
     """
     state = load_checkpoint(path, text_encoder=text_encoder)
     if state["config"].get("dim") != dim:
@@ -208,6 +211,10 @@ def _init_from(net: LGrasp6DNet, path: Path, text_encoder: str, dim: int) -> Non
     if not matching:
         raise CheckpointError(f"{path}: no weights fit this network")
     net.load_state_dict(matching, strict=False)
+    if net.anchor and not state["config"].get("anchor", False):
+        with torch.no_grad():
+            net.final_net[3].weight[3:6].zero_()
+            net.final_net[3].bias[3:6].zero_()
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path:
@@ -220,6 +227,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
         raise LGrasp6DError(f"--ground-weight must be >= 0, got {cfg.ground_weight}")
     if cfg.ground_weight > 0 and not (cfg.freeze_encoder and cfg.local_tokens):
         raise LGrasp6DError("--ground-weight needs --freeze-encoder and --local-tokens (token positions are cached with them)")
+    if cfg.anchor and not (cfg.local_tokens and cfg.representation == "centred"):
+        raise LGrasp6DError("--anchor needs --local-tokens and --representation centred (anchors are token positions)")
     if cfg.eps_clip is not None and not cfg.eps_clip > 0:
         raise LGrasp6DError(f"--eps-clip must be > 0, got {cfg.eps_clip}")
     rank, world = _distributed()
@@ -248,8 +257,9 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         return torch.stack([table[t] for t in texts])
 
     torch.manual_seed(cfg.seed)
-    net = LGrasp6DNet(encoder.dim, local_tokens=cfg.local_tokens).to(device)
+    net = LGrasp6DNet(encoder.dim, local_tokens=cfg.local_tokens, anchor=cfg.anchor).to(device)
     schedule = Schedule.linear(cfg.T, convention=cfg.schedule)  # type: ignore[arg-type]
+    net.set_schedule(schedule.alpha_bars)
     optim = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     rng = np.random.default_rng([cfg.seed, rank])
     gen = torch.Generator(device="cpu").manual_seed(cfg.seed * 1000 + rank)

@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--local-tokens", action="store_true",
                         help="add each scene token's local description (sa1/sa2 features, colour, position at its "
                              "centroid) to the token: our addition, see MODEL_CARD.md")
+    parser.add_argument("--anchor", action="store_true",
+                        help="predict grasp centres around the attended tokens' position (needs --local-tokens, "
+                             "--representation centred): our addition, see MODEL_CARD.md")
     parser.add_argument("--init", metavar="CKPT", default=None,
                         help="start a new run from CKPT's weights (tensors that fit; new modules start fresh)")
     parser.add_argument("--ground-weight", type=float, default=d.ground_weight,
@@ -61,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         freeze_encoder=args.freeze_encoder, clip_grad=args.clip_grad,
         token_views=args.token_views, canonical_grasps=args.canonical_grasps,
         representation=args.representation, local_tokens=args.local_tokens, init=args.init,
-        ground_weight=args.ground_weight, eps_clip=args.eps_clip, token_cache=args.token_cache,
+        ground_weight=args.ground_weight, eps_clip=args.eps_clip, token_cache=args.token_cache, anchor=args.anchor,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")

@@ -202,3 +202,12 @@ def test_the_noise_clamp_comes_from_the_checkpoint(tmp_path, points, monkeypatch
     assert seen[-1] == 1.0
     with pytest.raises(CheckpointError, match="eps_clip"):
         Detector.from_checkpoint(save_checkpoint(tmp_path / "bad.pt", state, {**cfg, "eps_clip": -1}, "minilm"))
+
+
+def test_an_anchored_checkpoint_needs_local_tokens_and_the_centred_space(tmp_path):
+    cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized", "anchor": True, "local_tokens": True}
+    state = LGrasp6DNet(384, local_tokens=True, anchor=True).state_dict()
+    with pytest.raises(CheckpointError, match="anchored"):
+        Detector.from_checkpoint(save_checkpoint(tmp_path / "a.pt", state, {**cfg, "representation": "se3"}, "minilm"))
+    ok = Detector.from_checkpoint(save_checkpoint(tmp_path / "b.pt", state, {**cfg, "representation": "centred"}, "minilm"))
+    assert ok.net.anchor and ok.net.alpha_bars is not None

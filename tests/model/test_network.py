@@ -117,3 +117,36 @@ def test_local_tokens_start_as_the_same_network_and_then_change_the_tokens():
         net.context_from_tokens(tokens)
     with pytest.raises(InputError, match="local"):
         base.context_from_tokens(tokens, local)
+
+
+def test_an_anchored_network_without_residual_samples_the_gaussian_prior_around_the_attended_token():
+    """With final_net at zero the centre noise is the exact predictor of N(p, s^2): DDPM must sample it."""
+    from model.diffusion import Schedule, sample
+    from model.network import ANCHOR_SPREAD
+
+    torch.manual_seed(0)
+    schedule = Schedule.linear(200)
+    net = LGrasp6DNet(32, local_tokens=True, anchor=True).eval()
+    net.set_schedule(schedule.alpha_bars)
+    torch.nn.init.zeros_(net.final_net[3].weight)
+    torch.nn.init.zeros_(net.final_net[3].bias)
+    p = torch.tensor([0.8, -0.4, 1.2])
+    local = torch.zeros(1, 1, 422)
+    local[..., -3:] = p  # one token: all attention on it, the anchor is its position
+    ctx = net.context_from_tokens(torch.randn(1, 1, 32), local)
+    with torch.no_grad():
+        g = sample(net, schedule, ctx, torch.randn(32), 4000, sampler="ddpm", npg=False, eps_clip=None,
+                   generator=torch.Generator().manual_seed(1))
+    centres = g[:, 3:6]
+    torch.testing.assert_close(centres.mean(0), p, atol=0.02, rtol=0)
+    torch.testing.assert_close(centres.std(0), torch.full((3,), ANCHOR_SPREAD), atol=0.02, rtol=0)
+    assert g[:, :3].std(0).min() > 0.9  # the other coordinates keep the N(0, 1) of a zero noise predictor
+
+
+def test_anchor_needs_local_tokens_and_a_schedule():
+    with pytest.raises(InputError, match="local_tokens"):
+        LGrasp6DNet(32, anchor=True)
+    net = LGrasp6DNet(32, local_tokens=True, anchor=True)
+    ctx = net.context_from_tokens(torch.randn(1, 128, 32), torch.randn(1, 128, 422))
+    with pytest.raises(InputError, match="set_schedule"):
+        net.predict_noise(torch.randn(1, 2, 7), torch.full((1, 2), 5), torch.randn(1, 1, 32), ctx)

@@ -132,3 +132,21 @@ def test_token_cache_serves_a_second_run_the_same_encodings(tmp_path, monkeypatc
     assert calls == []
     a = torch.load(files[0], weights_only=True)
     assert a["tokens"].shape == (2, 128, 384) and a["local"].shape == (2, 128, 422)
+
+
+def test_adding_the_anchor_to_a_trained_model_zeroes_its_centre_outputs_and_checks_its_needs(tmp_path):
+    import dataclasses
+
+    import torch
+
+    base = train(dataclasses.replace(_cfg(tmp_path / "base", 1), local_tokens=True, freeze_encoder=True,
+                                     token_views=1, representation="centred"), progress=False)
+    cfg = dataclasses.replace(_cfg(tmp_path / "anchor", 1), local_tokens=True, freeze_encoder=True, token_views=1,
+                              representation="centred", anchor=True, init=str(base), lr=0.0, weight_decay=0.0)
+    state = load_checkpoint(train(cfg, progress=False))
+    before = load_checkpoint(base)["model"]["final_net.3.weight"]
+    after = state["model"]["final_net.3.weight"]
+    assert state["config"]["anchor"] is True
+    assert float(after[3:6].abs().sum()) == 0.0 and torch.equal(after[:3], before[:3]) and torch.equal(after[6:], before[6:])
+    with pytest.raises(LGrasp6DError, match="--anchor needs"):
+        train(dataclasses.replace(cfg, representation="se3"), progress=False)
