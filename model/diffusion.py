@@ -164,6 +164,7 @@ def training_loss(
     context: SceneContext | None = None,
     token_targets: torch.Tensor | None = None,
     ground_weight: float = 0.0,
+    token_any: torch.Tensor | None = None,
 ) -> Losses:
     """0.9 * noise MSE + 0.1 * min over the scene's other prompts of ||t~ - t_i||^2.
 
@@ -178,7 +179,9 @@ def training_loss(
     grounding term, weighted ``ground_weight``: ``-log`` of the attention mass, averaged over the
     heads, that each prompted query puts on those tokens. It tells the cross-attention directly
     which tokens the prompt names, a signal the noise loss gives only weakly and slowly; rows with
-    the prompt dropped or no token on the object add nothing.
+    the prompt dropped or no token on the object add nothing. ``token_any`` ``(B, n)`` (tokens on
+    any object) gives the prompt-dropped rows a target too: the prompt-free model grasps *some*
+    object, and negative guidance starts from its prediction.
     """
     B, G, _ = g0.shape
     device = g0.device
@@ -194,8 +197,11 @@ def training_loss(
     noise_loss = torch.mean((eps - noise) ** 2)
     ground_loss = None
     if grounded:
-        mass = (attention.mean(1) * token_targets.unsqueeze(1).to(attention.dtype)).sum(-1)  # (B, G)
-        rows = keep.squeeze(-1) & token_targets.any(-1, keepdim=True)
+        wanted = token_targets.unsqueeze(1).expand(-1, G, -1)  # (B, G, n)
+        if token_any is not None:
+            wanted = torch.where(keep, wanted, token_any.unsqueeze(1))
+        mass = (attention.mean(1) * wanted.to(attention.dtype)).sum(-1)  # (B, G)
+        rows = wanted.any(-1) & (keep.squeeze(-1) | (token_any is not None))
         ground_loss = -torch.log(mass[rows].clamp_min(1e-6)).mean() if bool(rows.any()) else mass.sum() * 0.0
 
     predicted = net.negative_embedding(context, text)  # (B, D)

@@ -51,11 +51,11 @@ class Objective(torch.nn.Module):
         self.ground_weight = ground_weight
 
     def forward(self, points, grasps, text, negatives, negative_mask, generator=None, tokens=None, local=None,
-                token_targets=None):
+                token_targets=None, token_any=None):
         context = None if tokens is None else self.net.context_from_tokens(tokens, local)
         losses = training_loss(self.net, self.schedule, points, grasps, text, negatives, negative_mask,
                                generator=generator, p_uncond=self.p_uncond, context=context,
-                               token_targets=token_targets, ground_weight=self.ground_weight)
+                               token_targets=token_targets, token_any=token_any, ground_weight=self.ground_weight)
         return losses.total, losses.noise, losses.negative, losses.ground
 
 
@@ -176,23 +176,27 @@ def _frozen_tokens(
     return out
 
 
-def _token_targets(pairs: PairDataset, tokens: dict[str, tuple[torch.Tensor, torch.Tensor | None]]) -> list[torch.Tensor]:
-    """Per pair ``(views, n)`` bool: which cached tokens' centroids are points of the prompted object.
+def _token_targets(
+    pairs: PairDataset, tokens: dict[str, tuple[torch.Tensor, torch.Tensor | None]]
+) -> tuple[list[torch.Tensor], dict[str, torch.Tensor]]:
+    """Which cached tokens' centroids are points of the prompted object, per pair ``(views, n)``, and
+    of any object, per scene ``(views, n)`` (the target of the prompt-free rows).
 
     A token's centroid is one of the scene's input points; its position is the last three channels
     of its local description (``5 (c - mean)``), so membership is a lookup within 1 mm.
     """
-    out = []
-    for pair in pairs.pairs:
-        xyz = torch.from_numpy(pairs.points(pair.scene_id)[:, :3])
-        local = tokens[pair.scene_id][1].cpu()
-        centres = local[..., -3:] / TRANSLATION_SCALE + xyz.mean(0)  # (views, n, 3)
-        on = xyz[torch.from_numpy(pairs.mask(pair))]
-        if len(on) == 0:
-            out.append(torch.zeros(centres.shape[:2], dtype=torch.bool))
-            continue
-        out.append(torch.cdist(centres, on.unsqueeze(0).expand(len(centres), -1, -1)).amin(-1) < 1e-3)
-    return out
+
+    def on(sid: str, mask: np.ndarray) -> torch.Tensor:
+        xyz = torch.from_numpy(pairs.points(sid)[:, :3])
+        centres = tokens[sid][1].cpu()[..., -3:] / TRANSLATION_SCALE + xyz.mean(0)  # (views, n, 3)
+        inside = xyz[torch.from_numpy(mask)]
+        if len(inside) == 0:
+            return torch.zeros(centres.shape[:2], dtype=torch.bool)
+        return torch.cdist(centres, inside.unsqueeze(0).expand(len(centres), -1, -1)).amin(-1) < 1e-3
+
+    per_pair = [on(pair.scene_id, pairs.mask(pair)) for pair in pairs.pairs]
+    per_scene = {sid: on(sid, pairs.objects_mask(sid)) for sid in dict.fromkeys(p.scene_id for p in pairs.pairs)}
+    return per_pair, per_scene
 
 
 def _init_from(net: LGrasp6DNet, path: Path, text_encoder: str, dim: int) -> None:
@@ -284,7 +288,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
     elif cfg.init:
         _init_from(net, Path(cfg.init), cfg.text_encoder, encoder.dim)
     tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views, cfg.token_cache) if cfg.freeze_encoder else None
-    targets = _token_targets(pairs, tokens) if cfg.ground_weight > 0 else None
+    targets = _token_targets(pairs, tokens) if cfg.ground_weight > 0 else None  # (per pair, per scene)
     objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
     if rank == 0:
@@ -310,7 +314,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         while step < cfg.max_steps:
             idx = rng.integers(0, len(pairs), cfg.batch_scenes)
             batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng, with_points=tokens is None).to(device)
-            scene_tokens = local = token_targets = None
+            scene_tokens = local = token_targets = token_any = None
             if tokens is not None:
                 view = rng.integers(0, cfg.token_views, len(idx))
                 cached = [tokens[pairs.pairs[i].scene_id] for i in idx]
@@ -318,10 +322,11 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
                 if net.local_tokens:
                     local = torch.stack([c[1][v] for c, v in zip(cached, view)])
                 if targets is not None:
-                    token_targets = torch.stack([targets[i][v] for i, v in zip(idx, view)]).to(device)
+                    token_targets = torch.stack([targets[0][i][v] for i, v in zip(idx, view)]).to(device)
+                    token_any = torch.stack([targets[1][pairs.pairs[i].scene_id][v] for i, v in zip(idx, view)]).to(device)
             total, noise, negative, ground = model(batch.points, batch.grasps, batch.text, batch.negatives,
                                                    batch.negative_mask, generator=gen, tokens=scene_tokens, local=local,
-                                                   token_targets=token_targets)
+                                                   token_targets=token_targets, token_any=token_any)
             if not torch.isfinite(total):
                 raise LGrasp6DError(f"step {step + 1}: the loss is not finite; lower --lr or keep --clip-grad on "
                                     f"and --resume from {ckpt_path}")

@@ -71,6 +71,7 @@ class PairDataset:
         self.pairs: list[Pair] = []
         self._points: dict[str, np.ndarray] = {}
         self._masks: dict[tuple[str, int], np.ndarray] = {}
+        self._objects: dict[str, np.ndarray] = {}
         ids = split_ids(dataset.scene_ids(), split)
         for sid in ids[:max_scenes] if max_scenes else ids:
             files = dataset.files(sid)
@@ -90,6 +91,11 @@ class PairDataset:
                 if i in scene.masks:
                     self._masks[(sid, i)] = np.asarray(scene.masks[i], bool)
             self._points[sid] = scene.points.astype(np.float32)
+            union = np.zeros(len(scene.points), bool)
+            for m in scene.masks.values():
+                if np.shape(m) == union.shape:
+                    union |= np.asarray(m, bool)
+            self._objects[sid] = union
         if not self.pairs:
             raise LGrasp6DError(f"{dataset.root}: no scene in the {split} split has a point cloud, prompts and grasps")
 
@@ -109,6 +115,10 @@ class PairDataset:
         mask = self._masks.get((pair.scene_id, pair.obj))
         n = len(self._points[pair.scene_id])
         return mask if mask is not None and mask.shape == (n,) else np.zeros(n, bool)
+
+    def objects_mask(self, scene_id: str) -> np.ndarray:
+        """``(N,)`` bool: the points of any object of the scene (what the prompt-free model may grasp)."""
+        return self._objects.get(scene_id, np.zeros(len(self._points[scene_id]), bool))
 
     def batch(
         self,

@@ -306,6 +306,14 @@ def test_grounding_loss_is_the_attention_mass_on_the_prompted_objects_tokens(sma
     out.total.backward()
     grad = net.cross_attention.in_proj_weight.grad
     assert grad is not None and grad.abs().sum() > 0
+    # with token_any the prompt-dropped rows count too, towards the tokens of any object
+    anything = torch.zeros(2, 128, dtype=torch.bool)
+    anything[:, :20] = True
+    both = training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx,
+                         token_targets=targets, token_any=anything, ground_weight=0.5)
+    wanted = torch.where(keep, targets.unsqueeze(1).expand(-1, 8, -1), anything.unsqueeze(1))
+    mass_all = (att.mean(1) * wanted).sum(-1)
+    torch.testing.assert_close(both.ground, -torch.log(mass_all[wanted.any(-1)]).mean().detach())
 
 
 def test_training_drops_the_prompt_at_p(small, monkeypatch):

@@ -103,13 +103,15 @@ def test_token_targets_mark_the_tokens_whose_centroid_is_a_point_of_the_prompted
     pairs = PairDataset(Dataset(str(SCENES)), "all", max_scenes=1)
     net = LGrasp6DNet(384, local_tokens=True)
     tokens = _frozen_tokens(net, pairs, torch.device("cpu"), seed=0, views=2)
-    targets = _token_targets(pairs, tokens)
+    targets, any_object = _token_targets(pairs, tokens)
     assert len(targets) == len(pairs) and all(t.shape == (2, 128) for t in targets)
     for pair, target in zip(pairs.pairs, targets):
         xyz = pairs.points(pair.scene_id)[:, :3]
         centres = tokens[pair.scene_id][1][..., -3:].numpy() / 5.0 + xyz.mean(0)
         nearest = np.linalg.norm(centres[..., None, :] - xyz, axis=-1).argmin(-1)  # (2, 128) input point
         np.testing.assert_array_equal(target.numpy(), pairs.mask(pair)[nearest])
+        np.testing.assert_array_equal(any_object[pair.scene_id].numpy(), pairs.objects_mask(pair.scene_id)[nearest])
+        assert bool((any_object[pair.scene_id] >= target).all())  # the object's tokens are object tokens
     assert sum(int(t.sum()) for t in targets) > 0
 
 
