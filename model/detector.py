@@ -29,6 +29,10 @@ noise to [-1, 1]; ``null`` turns it off). With the clamp, a DDIM trajectory whos
 has a coordinate beyond ±1 cannot reach the data; our own checkpoints are trained and measured
 without it (``lgrasp6d train`` writes ``null`` unless ``--eps-clip`` is given).
 
+Default guidance: ``config["sampling"]["npg"]`` (default true) is what ``detect(npg=None)``, the
+viewer's checkbox, the API and ``lgrasp6d sample`` use when not told; a checkpoint records false
+when its plain conditional model measured better on held-out data (``MODEL_CARD.md``).
+
 Determinism: one CPU ``torch.Generator`` seeded with ``seed`` drives the farthest-point sampling
 start and every sampler draw, so the same seed gives the same grasps (on the same device).
 """
@@ -183,6 +187,7 @@ class Detector:
         checkpoint: str | None = None,
         representation: str = "se3",
         eps_clip: float | None = 1.0,
+        default_npg: bool = True,
     ) -> None:
         if width_convention not in WIDTH_CONVENTIONS:
             raise InputError(f"unknown width convention {width_convention!r}")
@@ -199,6 +204,7 @@ class Detector:
         self.width_convention = width_convention
         self.representation = representation
         self.eps_clip = eps_clip
+        self.default_npg = default_npg  # what detect(npg=None) uses: the checkpoint's measured choice
         self.checkpoint = checkpoint
 
     @classmethod
@@ -238,8 +244,13 @@ class Detector:
         eps_clip = payload["config"].get("eps_clip", 1.0)  # 1.0: the reference sampler's clamp
         if eps_clip is not None and not (isinstance(eps_clip, (int, float)) and eps_clip > 0):
             raise CheckpointError(f"{path}: eps_clip must be a positive number or null, got {eps_clip!r}")
+        sampling = payload["config"].get("sampling") or {}
+        default_npg = sampling.get("npg", True) if isinstance(sampling, dict) else True
+        if not isinstance(default_npg, bool):
+            raise CheckpointError(f"{path}: sampling.npg must be true or false, got {default_npg!r}")
         return cls(net, schedule, text_encoder, width_convention=width, device=dev, checkpoint=str(path),
-                   representation=representation, eps_clip=None if eps_clip is None else float(eps_clip))
+                   representation=representation, eps_clip=None if eps_clip is None else float(eps_clip),
+                   default_npg=default_npg)
 
     # -- conversions ------------------------------------------------------------------------------
     def _to_grasps(self, g: torch.Tensor, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -284,7 +295,7 @@ class Detector:
         sampler: Literal["ddpm", "ddim"] = "ddim",
         steps: int | None = None,
         w: float = 0.2,
-        npg: bool = True,
+        npg: bool | None = None,
         negatives: Sequence[str] = (),
         negative_mode: NegativeMode = "learned",
         seed: int = 0,
@@ -300,6 +311,7 @@ class Detector:
         receives a :class:`Progress` every ``every`` steps (and after the last); returning False
         or setting ``cancel`` raises :class:`~model.diffusion.Cancelled`.
         """
+        npg = self.default_npg if npg is None else bool(npg)
         start = time.perf_counter()
         total_steps = self.check_request(prompt, n, sampler, steps, every)
         steps = None if sampler == "ddpm" else total_steps

@@ -25,7 +25,7 @@ class DetectParams(BaseModel):
     sampler: Literal["ddim", "ddpm"] = "ddim"
     steps: int = Field(20, ge=1, le=MAX_STEPS, description="DDIM steps (DDPM always runs all T = 200)")
     w: float = Field(0.2, ge=0.0, le=10.0, description="negative guidance scale")
-    npg: bool = Field(True, description="negative prompt guidance on/off")
+    npg: bool | None = Field(None, description="negative prompt guidance on/off (default: the checkpoint's choice)")
     negatives: list[str] = Field(default_factory=list, max_length=MAX_NEGATIVES, description="prompts not to grasp")
     seed: int = Field(0, ge=0, le=2**31 - 1)
 

@@ -233,13 +233,15 @@ def create_app(state: ServiceState) -> FastAPI:
         det = state.detector
         det.check_request(params.prompt, params.n, params.sampler, None if params.sampler == "ddpm" else params.steps)
 
+        npg = det.default_npg if params.npg is None else params.npg
+
         def job():
             started = time.perf_counter()
             d = det.detect(
                 points, params.prompt, n=params.n, sampler=params.sampler,
-                steps=None if params.sampler == "ddpm" else params.steps, w=params.w, npg=params.npg,
-                negatives=params.negatives if params.npg else (),
-                negative_mode="both" if params.negatives and params.npg else "learned", seed=params.seed,
+                steps=None if params.sampler == "ddpm" else params.steps, w=params.w, npg=npg,
+                negatives=params.negatives if npg else (),
+                negative_mode="both" if params.negatives and npg else "learned", seed=params.seed,
             )
             return started, d
 

@@ -48,7 +48,11 @@ def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sampler", choices=("ddpm", "ddim"), default="ddim", help="ddim (default) or ddpm (all T steps)")
     parser.add_argument("--steps", type=int, help=f"sampler steps: DDIM 1..T (default {DEFAULT_DDIM_STEPS}), DDPM only T")
     parser.add_argument("--w", type=float, default=0.2, help="negative guidance scale (default 0.2)")
-    parser.add_argument("--no-npg", action="store_true", help="plain conditional model, no negative prompt guidance")
+    guidance = parser.add_mutually_exclusive_group()
+    guidance.add_argument("--no-npg", dest="npg", action="store_false", default=None,
+                          help="plain conditional model, no negative prompt guidance")
+    guidance.add_argument("--npg", dest="npg", action="store_true",
+                          help="negative prompt guidance (default: the checkpoint's choice, see MODEL_CARD.md)")
     parser.add_argument("--seed", type=int, default=0, help="random seed: the same seed gives the same grasps")
     parser.add_argument("--device", choices=("cpu", "cuda"), help="default: cuda when available, else cpu")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -85,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         sampler=args.sampler,
         steps=args.steps,
         w=args.w,
-        npg=not args.no_npg,
+        npg=args.npg,
         negatives=args.negative,
         negative_mode=mode,
         seed=args.seed,

@@ -186,7 +186,8 @@ class ViewerSession:
             self.sampler = gui.add_dropdown("Sampler", ["ddim", "ddpm"], initial_value="ddim")
             self.steps = gui.add_slider("DDIM steps", min=1, max=200, step=1, initial_value=20)
             self.seed = gui.add_number("Seed", initial_value=0, min=0, max=2**31 - 1, step=1)
-            self.npg = gui.add_checkbox("Negative guidance", initial_value=True)
+            self.npg = gui.add_checkbox("Negative guidance", initial_value=self.detector.default_npg if self.detector else True,
+                                        hint="the checkpoint's default is what measured better on held-out data")
             self.w = gui.add_slider("w", min=0.0, max=3.0, step=0.05, initial_value=0.2)
             self.compare = gui.add_checkbox("Compare with / without NPG", initial_value=False)
             self.negatives = gui.add_text("Avoid (comma-separated)", initial_value="", hint="named negative prompts")

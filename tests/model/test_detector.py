@@ -211,3 +211,16 @@ def test_an_anchored_checkpoint_needs_local_tokens_and_the_centred_space(tmp_pat
         Detector.from_checkpoint(save_checkpoint(tmp_path / "a.pt", state, {**cfg, "representation": "se3"}, "minilm"))
     ok = Detector.from_checkpoint(save_checkpoint(tmp_path / "b.pt", state, {**cfg, "representation": "centred"}, "minilm"))
     assert ok.net.anchor and ok.net.alpha_bars is not None
+
+
+def test_the_default_guidance_comes_from_the_checkpoint(tmp_path, points):
+    cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}
+    state = LGrasp6DNet(384).state_dict()
+    off = Detector.from_checkpoint(save_checkpoint(tmp_path / "off.pt", state, {**cfg, "sampling": {"npg": False}}, "minilm"))
+    on = Detector.from_checkpoint(save_checkpoint(tmp_path / "on.pt", state, cfg, "minilm"))
+    assert (off.default_npg, on.default_npg) == (False, True)
+    default = off.detect(points, PROMPT, seed=1, **FAST)
+    assert np.allclose(default.poses, off.detect(points, PROMPT, seed=1, npg=False, **FAST).poses)
+    assert not np.allclose(default.poses, off.detect(points, PROMPT, seed=1, npg=True, **FAST).poses)
+    with pytest.raises(CheckpointError, match="sampling.npg"):
+        Detector.from_checkpoint(save_checkpoint(tmp_path / "bad.pt", state, {**cfg, "sampling": {"npg": "no"}}, "minilm"))

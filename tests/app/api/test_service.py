@@ -72,6 +72,10 @@ def test_detect_a_scene_ranked_with_flags_and_base_poses(client):
     assert set(body["timings"]) == {"queue_ms", "encode_ms", "sample_ms", "total_ms"}
     again = client.post("/detect", json={"scene_id": SCENE, "prompt": prompt, "n": 12, "steps": 5, "seed": 3}).json()
     assert again["grasps"] == body["grasps"], "same request and seed, same grasps"
+    explicit = {"scene_id": SCENE, "prompt": prompt, "n": 12, "steps": 5, "seed": 3}
+    default = client.app.state.service.detector.default_npg  # no npg field: the checkpoint's choice
+    assert client.post("/detect", json={**explicit, "npg": default}).json()["grasps"] == body["grasps"]
+    assert client.post("/detect", json={**explicit, "npg": not default}).json()["grasps"] != body["grasps"]
 
 
 def test_detect_from_uploaded_points_and_depth(client):

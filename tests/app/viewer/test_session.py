@@ -36,6 +36,10 @@ def session(server, detector):
     s.wait()
 
 
+def test_the_guidance_checkbox_starts_at_the_checkpoints_choice(session, detector):
+    assert session.npg.value is detector.default_npg
+
+
 def test_opens_the_first_scene_with_its_prompts(session):
     assert session.scene.id == "synth-0-000000"
     assert session.scene_dropdown.value == "synth-0-000000"
@@ -44,6 +48,7 @@ def test_opens_the_first_scene_with_its_prompts(session):
 
 
 def test_detect_draws_ranked_grippers_with_checks_and_metrics(session):
+    session.npg.value = True  # the learned negative is reported with guidance on
     prompt = session.scene.prompts[1]
     session.n_slider.value = 16
     session.prompt.value = prompt  # Enter in the text box detects
@@ -63,11 +68,12 @@ def test_detect_draws_ranked_grippers_with_checks_and_metrics(session):
 def test_toggling_npg_and_w_resamples_with_the_same_seed(session):
     session.n_slider.value = 8
     session.prompt.value = session.scene.prompts[0]
+    start = bool(session.npg.value)
     first = session.wait().detection.poses.copy()
-    session.npg.value = False
-    no_npg = session.wait()
-    assert no_npg.settings.npg is False and not np.allclose(no_npg.detection.poses, first)
-    session.npg.value = True
+    session.npg.value = not start
+    flipped = session.wait()
+    assert flipped.settings.npg is (not start) and not np.allclose(flipped.detection.poses, first)
+    session.npg.value = start
     assert np.allclose(session.wait().detection.poses, first), "same settings and seed give the same grasps"
     session.w.value = 1.0
     changed = session.wait()
