@@ -38,16 +38,19 @@ def main() -> int:
     for prefix, prompt in prompts.items():
         sid = next(s for s in ids if s.startswith(prefix))
         points = ds.load_points(sid)
-        d = det.detect(points, prompt, n=64, steps=20, seed=0)
-        free = ~gripper_collides(points[:, :3], d.poses, d.widths)
-        touching = points_in_closing_volume(points[:, :3], d.poses, d.widths).any(1)
-        rows.append((sid, prompt, float(free.mean()), float(touching.mean()), float((free & touching).mean())))
-    print("| scene | prompt | CFR | touching | free and touching |")
-    print("|---|---|---|---|---|")
-    for sid, prompt, cfr, touch, both in rows:
-        print(f"| {sid[:8]} | {prompt} | {cfr:.2f} | {touch:.2f} | {both:.2f} |")
+        row = [sid, prompt]
+        for npg in (False, True):  # without | with negative guidance (w = 0.2)
+            d = det.detect(points, prompt, n=64, steps=20, seed=0, npg=npg)
+            free = ~gripper_collides(points[:, :3], d.poses, d.widths)
+            touching = points_in_closing_volume(points[:, :3], d.poses, d.widths).any(1)
+            row += [float(free.mean()), float(touching.mean()), float((free & touching).mean())]
+        rows.append(row)
+    print("| scene | prompt | CFR | touching | free and touching | CFR (NPG) | touching (NPG) | free and touching (NPG) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for sid, prompt, *values in rows:
+        print(f"| {sid[:8]} | {prompt} | " + " | ".join(f"{v:.2f}" for v in values) + " |")
     mean = np.mean([r[2:] for r in rows], 0)
-    print(f"| **mean of {len(rows)}** | | **{mean[0]:.2f}** | **{mean[1]:.2f}** | **{mean[2]:.2f}** |")
+    print(f"| **mean of {len(rows)}** | | " + " | ".join(f"**{v:.2f}**" for v in mean) + " |")
     for sid, prompt, *_ in rows[: args.render]:
         out = ROOT / "docs" / "figures" / f"real-{sid[:8]}.png"
         subprocess.run([sys.executable, "-m", "app.cli", "render", "--data", args.samples, "--scene", sid, "--out", str(out),

@@ -29,7 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n", type=int, default=16, help="grasps to detect, or ground-truth grasps drawn per object (default 16)")
     parser.add_argument("--steps", type=int, default=20, help="DDIM steps (default 20)")
     parser.add_argument("--w", type=float, default=0.2, help="negative guidance scale (default 0.2)")
-    parser.add_argument("--no-npg", action="store_true", help="plain conditional model, no negative prompt guidance")
+    guidance = parser.add_mutually_exclusive_group()
+    guidance.add_argument("--no-npg", dest="npg", action="store_false", default=None,
+                          help="plain conditional model, no negative prompt guidance")
+    guidance.add_argument("--npg", dest="npg", action="store_true",
+                          help="negative prompt guidance (default: the checkpoint's choice)")
     parser.add_argument("--seed", type=int, default=0, help="sampling / subset seed")
     parser.add_argument(
         "--target", type=int, help="object index the prompt names, for target colouring (default: the scene prompt equal to --prompt, if any)"
@@ -87,14 +91,14 @@ def run(args: argparse.Namespace) -> int:
         if target not in scene.masks:  # a prompt of the scene whose object has no mask: colour by collision only
             target = None
         detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
-        det = detector.detect(points, args.prompt, n=args.n, sampler="ddim", steps=args.steps, w=args.w, npg=not args.no_npg, seed=args.seed)
+        det = detector.detect(points, args.prompt, n=args.n, sampler="ddim", steps=args.steps, w=args.w, npg=args.npg, seed=args.seed)
         poses, widths = det.poses, det.widths
         status = grasp_status(points, poses, widths, scene.masks, target)
         colours = [STATUS_STYLE[s][0] for s in status]
         counts = Counter(status)
         legend = [(STATUS_STYLE[s][0], f"{STATUS_STYLE[s][1]}: {counts[s]}") for s in STATUS_STYLE if counts[s]]
         cfr = 1.0 - float(gripper_collides(points, poses, widths).mean())
-        npg = "no NPG" if args.no_npg else f"NPG w={args.w:g}"
+        npg = f"NPG w={args.w:g}" if (detector.default_npg if args.npg is None else args.npg) else "no NPG"
         title = f"{_short(args.scene)}: {args.prompt!r}, {len(widths)} grasps (DDIM-{args.steps}, {npg}), CFR {cfr:.2f}"
         summary = title + (f", on target {counts['target'] + counts['target-collides']}/{len(status)}" if target is not None else "")
     out = save_png(render_grasps(points, poses, widths, colours=colours, title=title, legend=legend), args.out)
