@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
     # fail on bad sampler settings before the first pair, not after a progress bar appears
     detector.check_request("x", args.n, args.sampler, args.steps, 1)
+    npg = detector.default_npg if args.npg is None else args.npg
     result = evaluate(
         detector,
         dataset,
@@ -50,18 +51,19 @@ def run(args: argparse.Namespace) -> int:
         sampler=args.sampler,
         steps=args.steps,
         w=args.w,
-        npg=not args.no_npg,
+        npg=npg,
         seed=args.seed,
         max_pairs=args.max_pairs,
         fine_grained=args.fine_grained,
     )
     if args.json:
-        print(json.dumps(result.to_dict()))
+        print(json.dumps({**result.to_dict(), "npg": npg, "w": args.w if npg else None}))
         return 0
     if result.pairs == 0:
         reasons = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in result.skipped_scenes.items() if v)
         print(f"no scene-prompt pairs in the {args.split} split of {args.data} (scenes skipped: {reasons or 'none'})", file=sys.stderr)
     width = max(len(v) for v in LABELS.values())
+    print(f"{'guidance':<{width}}  {f'NPG w = {args.w:g}' if npg else 'none (plain conditional)'}")
     print(f"{'pairs':<{width}}  {result.pairs}")
     for key in METRICS:
         value = result.metrics[key]
