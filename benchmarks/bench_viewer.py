@@ -3,7 +3,7 @@
 Run: ``python benchmarks/bench_viewer.py [--checkpoint CKPT] [--repeats N]``. Uses the shipped
 checkpoint when present (else random weights of the same shape) and a demo scene from
 ``scenes/``. The baseline, measured in the same run, is the bare ``Detector.detect`` call the
-viewer wraps (DDIM-20, NPG, 64 grasps: the viewer's defaults); the viewer adds live denoising
+viewer wraps (DDIM-20, 64 grasps, with and without NPG), run on the viewer's worker thread; the viewer adds live denoising
 updates every 2 steps, the collision and landing checks, ranking, this sample's metrics and the
 scene update. The budget (DESIGN.md) is 0.5 s from prompt to grippers on screen.
 """
@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 import viser  # noqa: E402
 
 from app.scene_sources import open_source  # noqa: E402
-from app.viewer.session import DetectSettings, ViewerSession  # noqa: E402
+from app.viewer.session import _WORKER, DetectSettings, ViewerSession  # noqa: E402
 from model.checkpoint import save_checkpoint  # noqa: E402
 from model.detector import Detector  # noqa: E402
 from model.network import LGrasp6DNet  # noqa: E402
@@ -59,27 +59,33 @@ def main() -> int:
         prompt = session.scene.prompts[0]
         settings = DetectSettings(prompt=prompt, n=64, steps=20)
         points = session.scene.points
-        detector.detect(points, prompt, steps=20)  # warm-up (text cache, allocator)
+        _WORKER.submit(detector.detect, points, prompt, steps=20).result()  # warm-up (text cache, allocator)
         session.detect(settings)
         session.wait()
 
-        bare, viewer = [], []
-        for i in range(args.repeats):
-            t0 = time.perf_counter()
-            detector.detect(points, prompt, n=64, steps=20, seed=i)
-            bare.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            session.detect(DetectSettings(prompt=prompt, n=64, steps=20, seed=i))
-            session.wait()
-            viewer.append(time.perf_counter() - t0)
+        times = {}
+        for npg in (True, False):  # the paper's guided sampling (3 branches) and the plain conditional model
+            bare, viewer = [], []
+            for i in range(args.repeats):
+                t0 = time.perf_counter()  # on the viewer's own worker thread, as the viewer runs it
+                _WORKER.submit(detector.detect, points, prompt, n=64, steps=20, seed=i, npg=npg).result()
+                bare.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                session.detect(DetectSettings(prompt=prompt, n=64, steps=20, seed=i, npg=npg))
+                session.wait()
+                viewer.append(time.perf_counter() - t0)
+            times[npg] = statistics.median(bare), statistics.median(viewer)
     finally:
         server.stop()
-    b, v = statistics.median(bare), statistics.median(viewer)
-    print(f"\nviewer latency, {what}, scene {session.scene.id}, {torch.get_num_threads()} torch threads, median of {args.repeats}\n")
+    print(f"\nviewer latency, {what}, scene {session.scene.id}, {torch.get_num_threads()} torch threads, median of {args.repeats}"
+          f" (the checkpoint's default: {'NPG' if detector.default_npg else 'no NPG'})\n")
     print("| path | seconds | ratio to baseline | budget |")
     print("|---|---|---|---|")
-    print(f"| baseline: Detector.detect (DDIM-20, NPG, 64 grasps) | {b:.3f} | 1.00 | |")
-    print(f"| viewer: prompt -> final checked, ranked grippers | {v:.3f} | {v / b:.2f} | {BUDGET_S} s {'met' if v <= BUDGET_S else 'MISSED'} |")
+    for npg, (b, v) in times.items():
+        label = "NPG" if npg else "no NPG"
+        print(f"| baseline: Detector.detect (DDIM-20, {label}, 64 grasps) | {b:.3f} | 1.00 | |")
+        print(f"| viewer, {label}: prompt -> final checked, ranked grippers | {v:.3f} | {v / b:.2f} | "
+              f"{BUDGET_S} s {'met' if v <= BUDGET_S else 'MISSED'} |")
     return 0
 
 

@@ -16,6 +16,7 @@ import io
 import json
 import logging
 import threading
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -105,8 +106,14 @@ class _Job:
     settings: DetectSettings
     scene: ViewScene
     cancel: threading.Event = field(default_factory=threading.Event)
-    thread: threading.Thread | None = None
+    done: Future | None = None
     error: str | None = None
+
+
+# One long-lived worker runs every session's detections (the compute lock serialises them anyway).
+# torch sets up its intra-op threads once per calling thread: a fresh thread per detection cost
+# 0.2 s each (0.28 s -> 0.48 s for DDIM-20 without NPG, measured).
+_WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lgrasp6d-detect")
 
 
 def _is_client(target: Any) -> bool:
@@ -437,8 +444,7 @@ class ViewerSession:
             self._job = job
         self.cancel_button.disabled = False
         self.progress.value, self.progress.visible = 0.0, True
-        job.thread = threading.Thread(target=self._run, args=(job,), name="lgrasp6d-detect", daemon=True)
-        job.thread.start()
+        job.done = _WORKER.submit(self._run, job)
         return True
 
     def cancel(self) -> None:
@@ -452,8 +458,11 @@ class ViewerSession:
         """Block until the current job ends (tests, scripts); the finished result or None."""
         with self._state_lock:
             job = self._job
-        if job is not None and job.thread is not None:
-            job.thread.join(timeout)
+        if job is not None and job.done is not None:
+            try:
+                job.done.result(timeout)
+            except TimeoutError:
+                pass
         return self.result
 
     def _current(self, job: _Job) -> bool:

@@ -101,8 +101,8 @@ def test_a_new_request_cancels_the_one_in_flight(session):
     assert session.detect(fast)
     result = session.wait()
     assert first_job.cancel.is_set()
-    first_job.thread.join(30)
-    assert not first_job.thread.is_alive()
+    first_job.done.result(30)
+    assert first_job.done.done()
     assert result.settings == fast
 
 
@@ -110,8 +110,8 @@ def test_cancel_stops_without_a_result(session):
     session.detect(DetectSettings(prompt="grasp the mug", sampler="ddpm", n=64))
     job = session._job
     session.cancel()
-    job.thread.join(30)
-    assert not job.thread.is_alive() and session.result is None
+    job.done.result(30)
+    assert job.done.done() and session.result is None
 
 
 def test_typed_prompt_not_in_the_scene_still_detects(session):
