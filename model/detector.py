@@ -252,6 +252,10 @@ class Detector:
                    representation=representation, eps_clip=None if eps_clip is None else float(eps_clip),
                    default_npg=default_npg)
 
+    def guidance(self, npg: bool | None) -> bool:
+        """Whether a request uses negative guidance: ``npg`` when given, else the checkpoint's default."""
+        return self.default_npg if npg is None else bool(npg)
+
     # -- conversions ------------------------------------------------------------------------------
     def _to_grasps(self, g: torch.Tensor, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sampled vectors in the checkpoint's convention -> (poses, widths m, our vectors)."""
@@ -311,7 +315,7 @@ class Detector:
         receives a :class:`Progress` every ``every`` steps (and after the last); returning False
         or setting ``cancel`` raises :class:`~model.diffusion.Cancelled`.
         """
-        npg = self.default_npg if npg is None else bool(npg)
+        npg = self.guidance(npg)
         start = time.perf_counter()
         total_steps = self.check_request(prompt, n, sampler, steps, every)
         steps = None if sampler == "ddpm" else total_steps

@@ -183,19 +183,16 @@ def _token_targets(
     of any object, per scene ``(views, n)`` (the target of the prompt-free rows).
 
     A token's centroid is one of the scene's input points; its position is the last three channels
-    of its local description (``5 (c - mean)``), so membership is a lookup within 1 mm.
+    of its local description (``5 (c - mean)``), so each scene's tokens are matched to their input
+    points once and every mask is then a lookup.
     """
-
-    def on(sid: str, mask: np.ndarray) -> torch.Tensor:
+    points = {}  # scene -> (views, n) index of each token's centroid among the input points
+    for sid in dict.fromkeys(p.scene_id for p in pairs.pairs):
         xyz = torch.from_numpy(pairs.points(sid)[:, :3])
         centres = tokens[sid][1].cpu()[..., -3:] / TRANSLATION_SCALE + xyz.mean(0)  # (views, n, 3)
-        inside = xyz[torch.from_numpy(mask)]
-        if len(inside) == 0:
-            return torch.zeros(centres.shape[:2], dtype=torch.bool)
-        return torch.cdist(centres, inside.unsqueeze(0).expand(len(centres), -1, -1)).amin(-1) < 1e-3
-
-    per_pair = [on(pair.scene_id, pairs.mask(pair)) for pair in pairs.pairs]
-    per_scene = {sid: on(sid, pairs.objects_mask(sid)) for sid in dict.fromkeys(p.scene_id for p in pairs.pairs)}
+        points[sid] = torch.cdist(centres, xyz.unsqueeze(0).expand(len(centres), -1, -1)).argmin(-1)
+    per_pair = [torch.from_numpy(pairs.mask(pair))[points[pair.scene_id]] for pair in pairs.pairs]
+    per_scene = {sid: torch.from_numpy(pairs.objects_mask(sid))[idx] for sid, idx in points.items()}
     return per_pair, per_scene
 
 

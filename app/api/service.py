@@ -233,7 +233,7 @@ def create_app(state: ServiceState) -> FastAPI:
         det = state.detector
         det.check_request(params.prompt, params.n, params.sampler, None if params.sampler == "ddpm" else params.steps)
 
-        npg = det.default_npg if params.npg is None else params.npg
+        npg = det.guidance(params.npg)
 
         def job():
             started = time.perf_counter()

@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
     # fail on bad sampler settings before the first pair, not after a progress bar appears
     detector.check_request("x", args.n, args.sampler, args.steps, 1)
-    npg = detector.default_npg if args.npg is None else args.npg
+    npg = detector.guidance(args.npg)
     result = evaluate(
         detector,
         dataset,

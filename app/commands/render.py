@@ -12,7 +12,7 @@ from collections import Counter
 
 import numpy as np
 
-from app.commands.sample import resolve_checkpoint
+from app.commands.sample import add_guidance_arguments, resolve_checkpoint
 from app.render_grasps import PALETTE, STATUS_STYLE, grasp_status, render_grasps, save_png
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
@@ -29,11 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n", type=int, default=16, help="grasps to detect, or ground-truth grasps drawn per object (default 16)")
     parser.add_argument("--steps", type=int, default=20, help="DDIM steps (default 20)")
     parser.add_argument("--w", type=float, default=0.2, help="negative guidance scale (default 0.2)")
-    guidance = parser.add_mutually_exclusive_group()
-    guidance.add_argument("--no-npg", dest="npg", action="store_false", default=None,
-                          help="plain conditional model, no negative prompt guidance")
-    guidance.add_argument("--npg", dest="npg", action="store_true",
-                          help="negative prompt guidance (default: the checkpoint's choice)")
+    add_guidance_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="sampling / subset seed")
     parser.add_argument(
         "--target", type=int, help="object index the prompt names, for target colouring (default: the scene prompt equal to --prompt, if any)"
@@ -98,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         counts = Counter(status)
         legend = [(STATUS_STYLE[s][0], f"{STATUS_STYLE[s][1]}: {counts[s]}") for s in STATUS_STYLE if counts[s]]
         cfr = 1.0 - float(gripper_collides(points, poses, widths).mean())
-        npg = f"NPG w={args.w:g}" if (detector.default_npg if args.npg is None else args.npg) else "no NPG"
+        npg = f"NPG w={args.w:g}" if detector.guidance(args.npg) else "no NPG"
         title = f"{_short(args.scene)}: {args.prompt!r}, {len(widths)} grasps (DDIM-{args.steps}, {npg}), CFR {cfr:.2f}"
         summary = title + (f", on target {counts['target'] + counts['target-collides']}/{len(status)}" if target is not None else "")
     out = save_png(render_grasps(points, poses, widths, colours=colours, title=title, legend=legend), args.out)

@@ -40,6 +40,15 @@ def load_detector(checkpoint: str | None, device: str | None) -> tuple[Detector 
         return None, str(exc)
 
 
+def add_guidance_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--npg`` / ``--no-npg`` into ``args.npg``; neither leaves None: the checkpoint's choice."""
+    guidance = parser.add_mutually_exclusive_group()
+    guidance.add_argument("--no-npg", dest="npg", action="store_false", default=None,
+                          help="plain conditional model, no negative prompt guidance")
+    guidance.add_argument("--npg", dest="npg", action="store_true",
+                          help="negative prompt guidance (default: the checkpoint's choice, see MODEL_CARD.md)")
+
+
 def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``sample`` and ``eval``."""
     parser.add_argument("--checkpoint", help="checkpoint file (default: checkpoints/lgrasp6d-minilm.pt in the repository, if present)")
@@ -48,11 +57,7 @@ def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sampler", choices=("ddpm", "ddim"), default="ddim", help="ddim (default) or ddpm (all T steps)")
     parser.add_argument("--steps", type=int, help=f"sampler steps: DDIM 1..T (default {DEFAULT_DDIM_STEPS}), DDPM only T")
     parser.add_argument("--w", type=float, default=0.2, help="negative guidance scale (default 0.2)")
-    guidance = parser.add_mutually_exclusive_group()
-    guidance.add_argument("--no-npg", dest="npg", action="store_false", default=None,
-                          help="plain conditional model, no negative prompt guidance")
-    guidance.add_argument("--npg", dest="npg", action="store_true",
-                          help="negative prompt guidance (default: the checkpoint's choice, see MODEL_CARD.md)")
+    add_guidance_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="random seed: the same seed gives the same grasps")
     parser.add_argument("--device", choices=("cpu", "cuda"), help="default: cuda when available, else cpu")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
