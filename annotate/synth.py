@@ -187,18 +187,25 @@ class SynthReport:
 
 
 def synthesize(
-    out: str | os.PathLike, scenes: int, seed: int, workers: int = 1, with_2d: bool = False, progress: bool = True
+    out: str | os.PathLike, scenes: int, seed: int, workers: int = 1, with_2d: bool = False, progress: bool = True,
+    first: int = 0,
 ) -> SynthReport:
-    """Generate scenes ``0 .. scenes-1`` of run ``seed`` into ``out`` with ``workers`` processes."""
+    """Generate scenes ``first .. first+scenes-1`` of run ``seed`` into ``out`` with ``workers`` processes.
+
+    Scene ``i`` depends on ``(seed, i)`` only, so a range written alone has the same bytes as the
+    same scenes of a full run (validation folders are such ranges).
+    """
     if scenes < 1:
         raise LGrasp6DError("--scenes must be at least 1")
+    if first < 0:
+        raise LGrasp6DError("--first must be a non-negative integer")
     if seed < 0:
         raise LGrasp6DError("--seed must be a non-negative integer")
     if workers < 1:
         raise LGrasp6DError("--workers must be at least 1")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(str(out), seed, i, with_2d) for i in range(scenes)]
+    jobs = [(str(out), seed, i, with_2d) for i in range(first, first + scenes)]
     start = time.perf_counter()
     bar = tqdm(total=scenes, desc="synth", unit="scene", disable=not progress, file=sys.stderr)
     stats: list[SceneStats] = []

@@ -3,7 +3,8 @@
 A checkpoint is a ``torch.save`` of plain containers and tensors only, so it loads with
 ``weights_only=True`` (no code runs). It carries ``format`` (this module's version), the model
 config, the text-encoder name and the training step; loading checks all three and says what is
-wrong in one line. Writes are atomic: an interrupted save leaves the previous file intact.
+wrong in one line. An optional ``"evaluator"`` entry holds the learned grasp evaluator that ranks
+the detection pipeline's candidates (``model.evaluator``). Writes are atomic: an interrupted save leaves the previous file intact.
 """
 
 from __future__ import annotations
@@ -67,3 +68,15 @@ def load_checkpoint(path: str | os.PathLike, text_encoder: str | None = None, ma
             f"{path}: trained with text encoder {payload['text_encoder']!r}, but {text_encoder!r} was asked for"
         )
     return payload
+
+
+def with_evaluator(src: str | os.PathLike, dst: str | os.PathLike, evaluator: dict[str, Any]) -> Path:
+    """Write ``src``'s checkpoint to ``dst`` (atomically) carrying ``evaluator`` (``GraspEvaluator.to_payload()``).
+
+    The grasp model's fields are copied unchanged; a previous evaluator is replaced.
+    """
+    payload = load_checkpoint(src)
+    payload["evaluator"] = evaluator
+    dst = Path(dst)
+    write_atomic(dst, lambda fh: torch.save(payload, fh))
+    return dst

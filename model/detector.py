@@ -5,13 +5,13 @@ It loads the network (eval mode), its diffusion schedule and the text encoder na
 checkpoint once; each :meth:`Detector.detect` encodes the scene (tokens, attention keys/values)
 and the prompt (``t``, and ``t~`` / the named negatives) once and then runs the sampler.
 
-Defaults: DDIM with :data:`DEFAULT_DDIM_STEPS` = 50 steps, w = 0.2, negative guidance on.
+Defaults (``model.defaults``): DDIM-20, w = 0.2, guidance as the checkpoint records. This is the
+raw sampler; what front ends call is ``model.pipeline`` (checks, repair, ranking) around it.
 Measured on a 2-core CPU (one torch thread, 64 grasps, NPG; a model trained 200 steps on one
 demo scene, CR on its prompted object, 3 seeds): DDIM-10 CR 0.42 / 0.39 s, DDIM-20 0.41 / 0.44 s,
 DDIM-50 0.40 / 0.54 s, DDIM-100 0.40 / 0.72 s, DDPM-200 0.22 / 1.09 s; about 0.35 s of each is
-the scene encoding. DDIM's quality is flat from 10 steps on for that model, so 50 (the paper's
-fast setting) is the default that costs little over 20 and keeps a margin for well-trained
-models; 20 is the interactive choice (the viewer), ``sampler="ddpm"`` the paper's full setting.
+the scene encoding. The shipped checkpoint's steps table (MODEL_CARD.md) is as flat, so every
+front end uses 20; ``sampler="ddpm"`` is the paper's full setting.
 
 Grasp representation: ``config["representation"]`` is ``"se3"`` (the paper's 7-D log, the
 default and what official checkpoints use) or ``"centred"`` (rotation vector, closing-volume
@@ -40,6 +40,7 @@ start and every sampler draw, so the same seed gives the same grasps (on the sam
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import os
 import threading
@@ -54,13 +55,15 @@ import torch
 
 from model.checkpoint import CheckpointError, load_checkpoint
 from model.diffusion import Cancelled, NegativeMode, Schedule, ddim_timesteps, sample
-from model.errors import InputError
+from model.defaults import DEFAULT_N, DEFAULT_STEPS, DEFAULT_W
+from model.errors import InputError, first_line
+from model.evaluator import GraspEvaluator
 from model.grasp import MAX_WIDTH, REPRESENTATIONS, centred_to_poses, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
-from model.network import LGrasp6DNet
+from model.network import LGrasp6DNet, SceneContext
 from model.pointnet2 import SA1
 from model.text_encoder import DIMS, TextEncoder, default_cache_dir, get_text_encoder
 
-DEFAULT_DDIM_STEPS = 50
+DEFAULT_DDIM_STEPS = DEFAULT_STEPS
 WIDTH_CONVENTIONS = ("normalized", "metres")
 SCHEDULES = ("paper", "reference")
 MIN_POINTS = SA1[0]  # the first set-abstraction layer samples this many centroids
@@ -104,6 +107,21 @@ class Detection:
                 total_s=np.float64(self.total_s),
             )
         return path
+
+
+@dataclass(frozen=True)
+class EncodedScene:
+    """A scene encoded once for one seed (see :meth:`Detector.encode_scene`)."""
+
+    key: tuple[str, int]  # (digest of the float32 points, seed)
+    context: SceneContext
+    generator_state: torch.Tensor
+    origin: np.ndarray  # the points' mean, the centred representation's origin
+    encode_s: float
+
+
+def _digest(points: np.ndarray) -> str:
+    return hashlib.blake2b(np.ascontiguousarray(points, dtype=np.float32).tobytes(), digest_size=16).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -188,6 +206,7 @@ class Detector:
         representation: str = "se3",
         eps_clip: float | None = 1.0,
         default_npg: bool = True,
+        evaluator: GraspEvaluator | None = None,
     ) -> None:
         if width_convention not in WIDTH_CONVENTIONS:
             raise InputError(f"unknown width convention {width_convention!r}")
@@ -205,6 +224,9 @@ class Detector:
         self.representation = representation
         self.eps_clip = eps_clip
         self.default_npg = default_npg  # what detect(npg=None) uses: the checkpoint's measured choice
+        self.evaluator = evaluator  # the learned grasp evaluator the checkpoint carries, if any
+        if evaluator is not None:
+            evaluator.net.to(self.device)
         self.checkpoint = checkpoint
 
     @classmethod
@@ -248,9 +270,17 @@ class Detector:
         default_npg = sampling.get("npg", True) if isinstance(sampling, dict) else True
         if not isinstance(default_npg, bool):
             raise CheckpointError(f"{path}: sampling.npg must be true or false, got {default_npg!r}")
+        evaluator = None
+        if payload.get("evaluator") is not None:
+            try:
+                evaluator = GraspEvaluator.from_payload(payload["evaluator"])
+            except (ValueError, RuntimeError, KeyError, TypeError) as exc:
+                raise CheckpointError(f"{path}: its grasp evaluator does not load ({first_line(exc)[:200]})") from None
+            if evaluator.net.config.text_dim != dim:
+                raise CheckpointError(f"{path}: its grasp evaluator is {evaluator.net.config.text_dim}-D, the model {dim}-D")
         return cls(net, schedule, text_encoder, width_convention=width, device=dev, checkpoint=str(path),
                    representation=representation, eps_clip=None if eps_clip is None else float(eps_clip),
-                   default_npg=default_npg)
+                   default_npg=default_npg, evaluator=evaluator)
 
     def guidance(self, npg: bool | None) -> bool:
         """Whether a request uses negative guidance: ``npg`` when given, else the checkpoint's default."""
@@ -289,16 +319,38 @@ class Detector:
             return len(ddim_timesteps(T, int(steps)))
         raise InputError(f"unknown sampler {sampler!r} (ddpm|ddim)")
 
+    # -- encodings --------------------------------------------------------------------------------
+    def encode_text(self, prompts: Sequence[str]) -> torch.Tensor:
+        """Text embeddings ``(len(prompts), D)`` of the checkpoint's frozen encoder (cached on disk)."""
+        with torch.inference_mode():
+            return self.text_encoder.encode(list(prompts))
+
+    def encode_scene(self, points: np.ndarray, seed: int = 0) -> EncodedScene:
+        """The scene tokens and attention keys/values of ``points`` for a detection seeded with ``seed``.
+
+        The seed draws the farthest-point-sampling start; the generator's state after it is kept,
+        so a detection from this encoding draws exactly what one that encodes afresh would.
+        """
+        pts = _check_points(points)
+        start = time.perf_counter()
+        generator = torch.Generator(device="cpu").manual_seed(int(seed))
+        with torch.inference_mode():
+            context = self.net.encode_scene(torch.from_numpy(pts).to(self.device).unsqueeze(0), generator=generator)
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        origin = pts[:, :3].astype(np.float64).mean(0)
+        return EncodedScene((_digest(pts), int(seed)), context, generator.get_state(), origin, time.perf_counter() - start)
+
     # -- detection --------------------------------------------------------------------------------
     def detect(
         self,
         points: np.ndarray,
         prompt: str,
         *,
-        n: int = 64,
+        n: int = DEFAULT_N,
         sampler: Literal["ddpm", "ddim"] = "ddim",
         steps: int | None = None,
-        w: float = 0.2,
+        w: float = DEFAULT_W,
         npg: bool | None = None,
         negatives: Sequence[str] = (),
         negative_mode: NegativeMode = "learned",
@@ -306,6 +358,7 @@ class Detector:
         callback: ProgressCallback | None = None,
         every: int = 1,
         cancel: threading.Event | None = None,
+        scene: EncodedScene | None = None,
     ) -> Detection:
         """Detect ``n`` grasps of the object ``prompt`` names in ``points`` ``(N, 6)`` (xyz m, rgb 0..1).
 
@@ -313,14 +366,15 @@ class Detector:
         are prompts *not* to grasp, used by ``negative_mode`` ``"user"`` (instead of the learned
         ``t~``) or ``"both"`` (averaged with it); see :mod:`model.diffusion`. ``callback``
         receives a :class:`Progress` every ``every`` steps (and after the last); returning False
-        or setting ``cancel`` raises :class:`~model.diffusion.Cancelled`.
+        or setting ``cancel`` raises :class:`~model.diffusion.Cancelled`. ``scene``: an encoding
+        of these points with this seed from :meth:`encode_scene` (any other is ignored), so a
+        further prompt on the same scene skips the encoder; the grasps are the same either way.
         """
         npg = self.guidance(npg)
         start = time.perf_counter()
         total_steps = self.check_request(prompt, n, sampler, steps, every)
         steps = None if sampler == "ddpm" else total_steps
         pts = _check_points(points)
-        origin = pts[:, :3].astype(np.float64).mean(0)
         if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not math.isfinite(w):
             raise InputError(f"guidance scale w must be a finite number, got {w!r}")
         negatives = list(negatives)
@@ -337,15 +391,16 @@ class Detector:
         if cancel is not None and cancel.is_set():
             raise Cancelled("detection cancelled")
 
-        generator = torch.Generator(device="cpu").manual_seed(int(seed))
+        embeddings = self.encode_text([prompt.strip(), *[p.strip() for p in negatives]])
+        if scene is None or scene.key != (_digest(pts), int(seed)):
+            scene = self.encode_scene(pts, seed)  # a stale or foreign encoding is never used
+        generator = torch.Generator(device="cpu")
+        generator.set_state(scene.generator_state)
+        context, origin = scene.context, scene.origin
+        encoded = time.perf_counter()
         with torch.inference_mode():
-            embeddings = self.text_encoder.encode([prompt.strip(), *[p.strip() for p in negatives]])
             text = embeddings[0].to(self.device)
             users = embeddings[1:].to(self.device) if negatives else None
-            context = self.net.encode_scene(torch.from_numpy(pts).to(self.device).unsqueeze(0), generator=generator)
-            if self.device.type == "cuda":
-                torch.cuda.synchronize(self.device)
-            encoded = time.perf_counter()
             negative = None
             if npg and negative_mode in ("learned", "both"):
                 negative = self.net.negative_embedding(context, text.reshape(1, -1))[0].float().cpu().numpy()

@@ -35,6 +35,7 @@ from typing import Literal
 
 import torch
 
+from model.defaults import DEFAULT_W
 from model.errors import InputError, LGrasp6DError
 from model.network import GRASP_DIM, LGrasp6DNet, SceneContext
 
@@ -293,7 +294,7 @@ def sample(
     *,
     sampler: Literal["ddpm", "ddim"] = "ddpm",
     steps: int | None = None,
-    w: float = 0.2,
+    w: float = DEFAULT_W,
     npg: bool = True,
     negative_mode: NegativeMode = "learned",
     user_negatives: torch.Tensor | None = None,

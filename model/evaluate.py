@@ -1,12 +1,13 @@
-"""Evaluation of a detector on a Grasp-Anything-6D folder: CR, EMD, CFR, IT, target and confusion rates.
+"""Evaluation on a Grasp-Anything-6D folder: raw and delivered CR, EMD (reference and twin-aware), CFR, IT, target, confusion and success rates.
 
 A *pair* is prompt ``i`` of a scene that has a point cloud (prompt ``i`` names object ``i``). For
-each pair the detector samples ``n`` grasps; each metric is computed when its inputs exist and
+each pair the detection pipeline (``model.pipeline``) returns ``n`` grasps (*delivered*) from
+its raw samples, whose first ``n`` are scored too (*raw*, the paper's protocol); each metric is computed when its inputs exist and
 skipped for that pair otherwise, and the averages say how many pairs each one used:
 
-* ``cr``, ``emd``: object ``i``'s ground-truth grasps (non-empty), compared in the 7-D space;
+* ``cr``, ``emd``, ``cr_twin``, ``emd_twin``: object ``i``'s ground-truth grasps (non-empty), in the 7-D space;
 * ``cfr``, ``it_s``: always (the scene points; seconds per pair, scene and text encoding included);
-* ``target_rate``: object ``i``'s mask;
+* ``target_rate``, ``success_rate`` and the collision breakdown: object ``i``'s mask;
 * ``confusion_rate``: masks of every prompted object of the scene.
 
 Fine-grained subset (``fine_grained=True``): scenes with a same-category distractor, detected as
@@ -20,7 +21,7 @@ from __future__ import annotations
 import re
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -29,10 +30,23 @@ from tqdm import tqdm
 from model.detector import Detector
 from model.ga6d_io import Dataset, Grasps
 from model.grasp import poses_to_vectors
-from model.metrics import collision_free_rate, confusion_rate, coverage_rate, earth_movers_distance, target_rate
+from model.metrics import (
+    collision_breakdown,
+    collision_free_rate,
+    confusion_rate,
+    coverage_rate,
+    coverage_rate_twin,
+    earth_movers_distance,
+    earth_movers_distance_twin,
+    success_rate,
+    target_rate,
+)
+from model.defaults import DEFAULT_STEPS
+from model.pipeline import DetectRequest, Pipeline
 from model.train_data import Split, split_ids
 
-METRICS = ("cr", "emd", "cfr", "it_s", "target_rate", "confusion_rate")
+METRICS = ("cr", "emd", "cr_twin", "emd_twin", "cfr", "it_s", "target_rate", "confusion_rate", "success_rate")
+COLLISION_KEYS = ("any", "background", "target", "other", "stem", "bar", "fingers")
 _WORD = re.compile(r"[a-z]+")
 
 
@@ -85,17 +99,28 @@ def eval_pairs(dataset: Dataset, split: Split = "test", *, fine_grained: bool = 
 
 @dataclass
 class EvalResult:
-    """Metric means over the pairs that had their inputs (None when none had), and those counts."""
+    """Delivered and raw metric means over the pairs that had their inputs (None when none had), and those counts.
+
+    *Delivered*: the grasps the pipeline returns (checked, repaired, ranked without ground truth).
+    *Raw*: the first ``n`` samples as drawn, the paper's protocol.
+    """
 
     metrics: dict[str, float | None]
     pairs: int
     pairs_per_metric: dict[str, int]
     skipped_scenes: dict[str, int] = field(default_factory=dict)
     per_pair: list[dict[str, Any]] = field(default_factory=list)
+    raw: dict[str, float | None] = field(default_factory=dict)
+    collisions: dict[str, float] = field(default_factory=dict)
+    raw_collisions: dict[str, float] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``--json`` object: the six metrics, ``pairs``, ``pairs_per_metric``, ``skipped_scenes``."""
-        return {**self.metrics, "pairs": self.pairs, "pairs_per_metric": dict(self.pairs_per_metric), "skipped_scenes": dict(self.skipped_scenes)}
+        """The ``--json`` object: delivered metrics at the top level, the raw ones under ``"raw"`` (same keys)."""
+        return {**self.metrics, "collisions": dict(self.collisions),
+                "raw": {**self.raw, "collisions": dict(self.raw_collisions)},
+                "pairs": self.pairs, "pairs_per_metric": dict(self.pairs_per_metric),
+                "skipped_scenes": dict(self.skipped_scenes), **self.settings}
 
 
 def detection_metrics(
@@ -109,46 +134,69 @@ def detection_metrics(
     target: int | None = None,
     n_objects: int | None = None,
     it_s: float | None = None,
-) -> dict[str, float]:
+) -> dict[str, Any]:
     """The metrics (keys of :data:`METRICS`) whose inputs exist for one detection of object ``target``.
 
-    CFR always; CR and EMD with ground truth ``gt``; target rate with the target's mask; confusion
-    rate when ``masks`` holds every one of the scene's ``n_objects`` objects.
+    CFR always; CR and EMD (reference and twin-aware) with ground truth ``gt``; target rate,
+    grasp success and the collision breakdown (``"collisions"``) with the target's mask;
+    confusion rate when ``masks`` holds every one of the scene's ``n_objects`` objects.
     """
-    out: dict[str, float] = {} if it_s is None else {"it_s": it_s}
+    out: dict[str, Any] = {} if it_s is None else {"it_s": it_s}
     out["cfr"] = collision_free_rate(points, poses, widths)
     if gt is not None and len(gt.widths):
         truth = poses_to_vectors(gt.poses, gt.widths)
         out["cr"] = coverage_rate(truth, vectors)
         out["emd"] = earth_movers_distance(truth, vectors)
+        out["cr_twin"] = coverage_rate_twin(truth, vectors)
+        out["emd_twin"] = earth_movers_distance_twin(truth, vectors)
     masks = masks or {}
     if target is not None and target in masks:
         out["target_rate"] = target_rate(points, masks[target], poses, widths)
+        out["success_rate"] = success_rate(points, masks, target, poses, widths)
+        out["collisions"] = collision_breakdown(points, masks, target, poses, widths)
         if n_objects is not None and all(j in masks for j in range(n_objects)):
             stacked = np.stack([masks[j] for j in range(n_objects)])
             out["confusion_rate"] = confusion_rate(points, stacked, target, poses, widths)
     return out
 
 
-def pair_metrics(dataset: Dataset, pair: EvalPair, points: np.ndarray, prompts_n: int, detection) -> dict[str, float]:
-    """The metrics whose inputs exist for one pair (keys of :data:`METRICS`)."""
-    n_points = points.shape[0]
+def scene_masks(dataset: Dataset, scene_id: str, n_prompts: int, n_points: int) -> dict[int, np.ndarray]:
+    """The scene's object masks that exist, by object index (for scoring only)."""
     masks = {}
-    for j in range(prompts_n):
-        mask = dataset.load_mask(pair.scene_id, j, n_points)
+    for j in range(n_prompts):
+        mask = dataset.load_mask(scene_id, j, n_points)
         if mask is not None:
             masks[j] = mask
-    return detection_metrics(
-        points,
-        detection.poses,
-        detection.widths,
-        detection.vectors,
-        gt=dataset.load_grasps(pair.scene_id, pair.obj),
-        masks=masks,
-        target=pair.obj,
-        n_objects=prompts_n,
-        it_s=detection.total_s,
-    )
+    return masks
+
+
+class _Means:
+    """Running means of metric dicts (and of their ``collisions`` breakdowns)."""
+
+    def __init__(self) -> None:
+        self.sums = {k: 0.0 for k in METRICS}
+        self.counts = {k: 0 for k in METRICS}
+        self.coll = {k: 0.0 for k in COLLISION_KEYS}
+        self.coll_n = 0
+
+    def add(self, values: dict[str, Any]) -> None:
+        for k, v in values.items():
+            if k == "collisions":
+                for c in COLLISION_KEYS:
+                    self.coll[c] += v[c]
+                self.coll_n += 1
+            else:
+                self.sums[k] += v
+                self.counts[k] += 1
+
+    def mean(self, key: str) -> float | None:
+        return self.sums[key] / self.counts[key] if self.counts[key] else None
+
+    def means(self) -> dict[str, float | None]:
+        return {k: self.mean(k) for k in METRICS}
+
+    def collisions(self) -> dict[str, float]:
+        return {k: v / self.coll_n for k, v in self.coll.items()} if self.coll_n else {}
 
 
 def evaluate(
@@ -156,44 +204,52 @@ def evaluate(
     dataset: Dataset,
     *,
     split: Split = "test",
-    n: int = 64,
-    sampler: str = "ddim",
-    steps: int | None = None,
-    w: float = 0.2,
-    npg: bool = True,
-    seed: int = 0,
+    request: DetectRequest | None = None,
     max_pairs: int | None = None,
     fine_grained: bool = False,
     progress: bool | None = None,
     on_pair: Callable[[dict[str, Any]], None] | None = None,
+    pipeline: Pipeline | None = None,
 ) -> EvalResult:
-    """Detect ``n`` grasps per pair (each pair seeded with ``seed``) and average the metrics.
+    """Run the detection pipeline per pair (each pair seeded with ``request.seed``) and average raw and delivered metrics.
 
-    ``progress=None`` shows a tqdm bar on stderr when it is a terminal; ``on_pair`` receives each
-    pair's record (scene, object, prompt and its metrics) as it finishes.
+    ``request``'s prompt is replaced by each pair's. Ground truth only scores: the pipeline never
+    sees it. ``progress=None`` shows a tqdm bar on stderr when it is a terminal; ``on_pair``
+    receives each pair's record (scene, object, prompt, delivered metrics, ``"raw"``) as it finishes.
     """
+    request = request or DetectRequest(prompt="-")
+    pipeline = pipeline or Pipeline(detector)
     pairs, skipped = eval_pairs(dataset, split, fine_grained=fine_grained, max_pairs=max_pairs)
-    sums = {k: 0.0 for k in METRICS}
-    counts = {k: 0 for k in METRICS}
+    delivered, raw = _Means(), _Means()
     records: list[dict[str, Any]] = []
-    points_cache: tuple[str, np.ndarray, int] | None = None
+    cache: tuple[str, np.ndarray, int, dict[int, np.ndarray]] | None = None
     bar = tqdm(pairs, desc="eval", unit="pair", file=sys.stderr, disable=(None if progress is None else not progress))
+    npg = pipeline.validate(replace(request, prompt="x"))
     for pair in bar:
-        if points_cache is None or points_cache[0] != pair.scene_id:
+        if cache is None or cache[0] != pair.scene_id:
             prompts = dataset.load_prompts(pair.scene_id) or []
-            points_cache = (pair.scene_id, dataset.load_points(pair.scene_id), len(prompts))
-        _, points, prompts_n = points_cache
-        det = detector.detect(points, pair.prompt, n=n, sampler=sampler, steps=steps, w=w, npg=npg, seed=seed)
-        values = pair_metrics(dataset, pair, points, prompts_n, det)
-        for k, v in values.items():
-            sums[k] += v
-            counts[k] += 1
-        record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values}
+            pts = dataset.load_points(pair.scene_id)
+            cache = (pair.scene_id, pts, len(prompts), scene_masks(dataset, pair.scene_id, len(prompts), pts.shape[0]))
+        _, points, prompts_n, masks = cache
+        out = pipeline.run(points, replace(request, prompt=pair.prompt))
+        gt = dataset.load_grasps(pair.scene_id, pair.obj)
+        kw = dict(gt=gt, masks=masks, target=pair.obj, n_objects=prompts_n)
+        values = detection_metrics(points, out.poses, out.widths, out.vectors, it_s=out.timings["total"], **kw)
+        r = out.raw_sample
+        raw_values = detection_metrics(points, r.poses, r.widths, r.vectors, it_s=out.raw.total_s, **kw)
+        delivered.add(values)
+        raw.add(raw_values)
+        record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values, "passed": out.passed,
+                  "raw": raw_values}
         records.append(record)
         if on_pair is not None:
             on_pair(record)
-        if counts["cr"]:
-            bar.set_postfix(cr=f"{sums['cr'] / counts['cr']:.3f}", cfr=f"{sums['cfr'] / counts['cfr']:.3f}")
+        if delivered.counts["success_rate"]:
+            bar.set_postfix(success=f"{delivered.mean('success_rate'):.3f}", raw=f"{raw.mean('success_rate'):.3f}")
     bar.close()
-    metrics = {k: (sums[k] / counts[k] if counts[k] else None) for k in METRICS}
-    return EvalResult(metrics, len(pairs), counts, skipped, records)
+    settings = {"npg": npg, "w": request.w if npg else None, "steps": request.steps if request.sampler == "ddim" and request.steps else (DEFAULT_STEPS if request.sampler == "ddim" else detector.schedule.T), "sampler": request.sampler,
+                "n": request.n, "seed": request.seed, "raw_only": request.raw,
+                "oversample": 1 if request.raw else request.oversample, "repair": request.repair and not request.raw,
+                "evaluator": None if request.raw else pipeline.evaluator_name}
+    return EvalResult(delivered.means(), len(pairs), dict(delivered.counts), skipped, records, raw.means(),
+                      delivered.collisions(), raw.collisions(), settings)

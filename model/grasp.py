@@ -50,6 +50,20 @@ def canonical_poses(poses: np.ndarray) -> np.ndarray:
     return out
 
 
+def twin_poses(poses: np.ndarray) -> np.ndarray:
+    """Each grasp's 180° twin about its approach axis (closing and y axes negated): the same physical grasp."""
+    out = np.array(poses, dtype=np.float64, copy=True)
+    out[..., :3, 0] *= -1
+    out[..., :3, 1] *= -1
+    return out
+
+
+def twin_vectors(vectors: np.ndarray) -> np.ndarray:
+    """Grasp vectors ``(M, 7)`` of the twins of the grasps ``vectors`` describe (canonical log, same width)."""
+    poses, widths = vectors_to_poses(np.asarray(vectors, dtype=np.float64))
+    return poses_to_vectors(twin_poses(poses), widths)
+
+
 # -- the "centred" diffusion space: rotation vector, grasp centre relative to the scene, width --------
 CENTRE_Z = 0.15575  # m: middle of the closing volume along the approach axis ((0.1155 + 0.196) / 2)
 TRANSLATION_SCALE = 5.0  # 0.2 m from the scene centre -> 1.0

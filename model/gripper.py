@@ -111,14 +111,38 @@ def _slab_candidates(points: np.ndarray, poses: np.ndarray, half_y: float) -> tu
     """(grasp, point) index pairs with |y_local| <= half_y, and those points in the grasp frame ``(K, 3)``.
 
     The gripper is a thin slab in its own y, so one (P, M) product of the y axis alone discards
-    nearly every pair before the full transform is done for the few that remain.
+    nearly every pair before the full transform is done for the few that remain. The pre-filter
+    runs in float32 (4x faster here than float64) with a 10 µm margin, so it keeps a superset;
+    the survivors are tested exactly in float64.
     """
     rot = poses[:, :3, :3]
     y_axis = rot[:, :, 1]  # (M, 3)
-    y_local = points @ y_axis.T - np.einsum("mj,mj->m", poses[:, :3, 3], y_axis)[None, :]  # (P, M)
-    p_idx, m_idx = np.nonzero(np.abs(y_local) <= half_y)
+    offset = np.einsum("mj,mj->m", poses[:, :3, 3], y_axis).astype(np.float32)
+    d = points.astype(np.float32) @ y_axis.T.astype(np.float32)  # (P, M)
+    d -= offset[None, :]
+    np.abs(d, out=d)
+    p_idx, m_idx = np.nonzero(d <= np.float32(half_y + 1e-5))
     local = np.einsum("kj,kji->ki", points[p_idx] - poses[m_idx, :3, 3], rot[m_idx])
-    return m_idx, p_idx, local
+    keep = np.abs(local[:, 1]) <= half_y
+    return m_idx[keep], p_idx[keep], local[keep]
+
+
+PARTS = ("stem", "bar", "fingers")  # part codes 1, 2, 3 of :func:`gripper_parts_hit`
+
+
+def _marker_hits(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, rule: Rule, slab=None):
+    """(grasp index, point index, part code 1..3) of every scene point inside a marker, by ``rule``."""
+    m_idx, p_idx, q = slab if slab is not None else _slab_candidates(points, poses, RADIUS + 1e-9)
+    half_x = HALF_SPAN * widths[m_idx] / REFERENCE_WIDTH + RADIUS
+    near = (q[:, 2] >= -RADIUS) & (q[:, 2] <= FINGER_TIP + RADIUS) & (np.abs(q[:, 0]) <= half_x + 1e-9)
+    m_idx, p_idx, q = m_idx[near], p_idx[near], q[near]
+    normals, d0, d1 = _plane_model()
+    dist = np.einsum("npc,kc->knp", normals, q)  # (K, 4 prisms, 8 planes)
+    limit = d0[None] + d1[None] * widths[m_idx, None, None]
+    inside = (dist < limit).all(-1)  # (K, 4): stem, bar, left finger, right finger
+    hit = (inside.sum(-1) % 2 == 1) if rule == "reference" else inside.any(-1)
+    part = np.minimum(inside[hit].argmax(-1), 2) + 1  # first prism holding the point; both fingers -> 3
+    return m_idx[hit], p_idx[hit], part
 
 
 def points_in_gripper(
@@ -133,16 +157,21 @@ def points_in_gripper(
     out = np.zeros((poses.shape[0], points.shape[0]), dtype=bool)
     if out.size == 0:
         return out
-    m_idx, p_idx, q = _slab_candidates(points, poses, RADIUS + 1e-9)
-    half_x = HALF_SPAN * widths[m_idx] / REFERENCE_WIDTH + RADIUS
-    near = (q[:, 2] >= -RADIUS) & (q[:, 2] <= FINGER_TIP + RADIUS) & (np.abs(q[:, 0]) <= half_x + 1e-9)
-    m_idx, p_idx, q = m_idx[near], p_idx[near], q[near]
-    normals, d0, d1 = _plane_model()
-    dist = np.einsum("npc,kc->knp", normals, q)  # (K, 4 prisms, 8 planes)
-    limit = d0[None] + d1[None] * widths[m_idx, None, None]
-    inside = (dist < limit).all(-1)  # (K, 4)
-    hit = (inside.sum(-1) % 2 == 1) if rule == "reference" else inside.any(-1)
-    out[m_idx[hit], p_idx[hit]] = True
+    m_idx, p_idx, _ = _marker_hits(points, poses, widths, rule)
+    out[m_idx, p_idx] = True
+    return out
+
+
+def gripper_parts_hit(
+    points: np.ndarray, poses: np.ndarray, widths: np.ndarray, rule: Rule = "reference"
+) -> np.ndarray:
+    """``(M, P)`` int8: 0 where a point is outside the marker, else the part holding it (1 stem, 2 bar, 3 fingers)."""
+    points, poses, widths = check_geometry(points, poses, widths)
+    out = np.zeros((poses.shape[0], points.shape[0]), dtype=np.int8)
+    if out.size == 0:
+        return out
+    m_idx, p_idx, part = _marker_hits(points, poses, widths, rule)
+    out[m_idx, p_idx] = part
     return out
 
 
@@ -164,3 +193,19 @@ def points_in_closing_volume(points: np.ndarray, poses: np.ndarray, widths: np.n
     hit = (np.abs(q[:, 0]) < half_x) & (np.abs(q[:, 1]) < CLOSING_HALF_Y) & (q[:, 2] > STEM_TOP) & (q[:, 2] < FINGER_TIP)
     out[m_idx[hit], p_idx[hit]] = True
     return out
+
+
+def grasp_checks(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(M,)`` collides (reference rule) and ``(M,)`` points in the closing volume, from one slab pre-filter."""
+    points, poses, widths = check_geometry(points, poses, widths)
+    m = poses.shape[0]
+    if m == 0 or points.shape[0] == 0:
+        return np.zeros(m, bool), np.zeros(m, int)
+    m_idx, p_idx, q = _slab_candidates(points, poses, max(RADIUS + 1e-9, CLOSING_HALF_Y))
+    thin = np.abs(q[:, 1]) <= RADIUS + 1e-9
+    hit_m, _, _ = _marker_hits(points, poses, widths, "reference", (m_idx[thin], p_idx[thin], q[thin]))
+    collides = np.zeros(m, bool)
+    collides[hit_m] = True
+    half_x = HALF_SPAN * widths[m_idx] / REFERENCE_WIDTH
+    inside = (np.abs(q[:, 0]) < half_x) & (np.abs(q[:, 1]) < CLOSING_HALF_Y) & (q[:, 2] > STEM_TOP) & (q[:, 2] < FINGER_TIP)
+    return collides, np.bincount(m_idx[inside], minlength=m)

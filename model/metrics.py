@@ -1,8 +1,10 @@
-"""The paper's metrics (CR, EMD, CFR) and ours (target rate, confusion rate), as DESIGN.md defines them.
+"""The paper's metrics (CR, EMD, CFR) and ours (twin-aware CR/EMD, target and confusion rates, grasp success).
 
 Grasp sets are 7-D vectors ``[omega, u, normalised width]`` (model.grasp); geometric metrics
 take poses ``(M, 4, 4)`` and widths ``(M,)`` and a scene's points ``(P, 3)`` or ``(P, 6)``.
-Every function returns a float and raises InputError on empty or non-finite input, because a
+The twin-aware distance between two grasps is the smaller of the 7-D distances to the other
+grasp and to its 180° twin about the approach axis (the same physical grasp; datasets store
+either at random). Every function returns a float and raises InputError on empty or non-finite input, because a
 number computed from nothing would be silently wrong.
 """
 
@@ -15,7 +17,8 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
 from model.errors import InputError
-from model.gripper import check_geometry, points_in_closing_volume, points_in_gripper
+from model.grasp import twin_vectors
+from model.gripper import PARTS, check_geometry, gripper_parts_hit, points_in_closing_volume, points_in_gripper
 
 
 def _vectors(name: str, arr: np.ndarray) -> np.ndarray:
@@ -58,6 +61,24 @@ def earth_movers_distance(gt: np.ndarray, pred: np.ndarray) -> float:
     """Mean distance of the optimal one-to-one assignment (Hungarian) between the two sets, 7-D."""
     gt, pred = _vectors("gt", gt), _vectors("pred", pred)
     cost = cdist(gt, pred)
+    rows, cols = linear_sum_assignment(cost)
+    return float(cost[rows, cols].mean())
+
+
+def twin_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``(len(a), len(b))`` twin-aware distances: min of the 7-D distance to each grasp of ``b`` and to its twin."""
+    a, b = _vectors("a", a), _vectors("b", b)
+    return np.minimum(cdist(a, b), cdist(a, twin_vectors(b)))
+
+
+def coverage_rate_twin(gt: np.ndarray, pred: np.ndarray, threshold: float = 0.4) -> float:
+    """CR with the twin-aware distance: a detected grasp covers a label it matches up to the 180° turn."""
+    return float((twin_distances(gt, pred).min(axis=1) <= threshold).mean())
+
+
+def earth_movers_distance_twin(gt: np.ndarray, pred: np.ndarray) -> float:
+    """EMD with the twin-aware distance as the assignment cost."""
+    cost = twin_distances(gt, pred)
     rows, cols = linear_sum_assignment(cost)
     return float(cost[rows, cols].mean())
 
@@ -106,3 +127,53 @@ def grasp_landing(
     if not others:
         return on_target, np.zeros_like(on_target)
     return on_target, inside[:, np.logical_or.reduce(others)].any(1) & ~on_target
+
+
+def grasp_success(
+    points: np.ndarray, masks: Mapping[int, np.ndarray], target: int, poses: np.ndarray, widths: np.ndarray
+) -> np.ndarray:
+    """``(M,)`` bool: collision-free (CFR rule) and the closing volume holds the target's points and no other object's."""
+    points, poses, widths = _geometry(points, poses, widths)
+    if target not in masks:
+        raise InputError(f"no mask for the target object {target}")
+    collides = points_in_gripper(points, poses, widths).any(1)
+    inside = points_in_closing_volume(points, poses, widths)
+    on_target = inside[:, _mask("mask", masks[target], points.shape[0])].any(1)
+    others = [_mask("mask", m, points.shape[0]) for i, m in masks.items() if i != target]
+    on_other = inside[:, np.logical_or.reduce(others)].any(1) if others else np.zeros_like(on_target)
+    return ~collides & on_target & ~on_other
+
+
+def success_rate(
+    points: np.ndarray, masks: Mapping[int, np.ndarray], target: int, poses: np.ndarray, widths: np.ndarray
+) -> float:
+    """Grasp success, the headline figure: the fraction of grasps that :func:`grasp_success` accepts."""
+    return float(grasp_success(points, masks, target, poses, widths).mean())
+
+
+def collision_breakdown(
+    points: np.ndarray, masks: Mapping[int, np.ndarray], target: int, poses: np.ndarray, widths: np.ndarray
+) -> dict[str, float]:
+    """What the colliding grasps hit, each as a fraction of all grasps (a grasp may count in several).
+
+    ``any``: collides (1 - CFR); ``background`` / ``target`` / ``other``: a point of no object
+    mask, of the named object, of another object lies inside the marker; ``stem`` / ``bar`` /
+    ``fingers``: the part of the marker that holds a scene point.
+    """
+    points, poses, widths = _geometry(points, poses, widths)
+    parts = gripper_parts_hit(points, poses, widths)  # (M, P)
+    inside = parts > 0
+    n = points.shape[0]
+    target_mask = _mask("mask", masks[target], n) if target in masks else np.zeros(n, bool)
+    others = [_mask("mask", m, n) for i, m in masks.items() if i != target]
+    other_mask = np.logical_or.reduce(others) if others else np.zeros(n, bool)
+    background = ~(target_mask | other_mask)
+    out = {
+        "any": float(inside.any(1).mean()),
+        "background": float(inside[:, background].any(1).mean()),
+        "target": float(inside[:, target_mask].any(1).mean()),
+        "other": float(inside[:, other_mask].any(1).mean()),
+    }
+    for code, name in enumerate(PARTS, start=1):
+        out[name] = float((parts == code).any(1).mean())
+    return out

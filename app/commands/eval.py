@@ -1,4 +1,4 @@
-"""``lgrasp6d eval``: a checkpoint's CR, EMD, CFR, IT, target and confusion rates over a split."""
+"""``lgrasp6d eval``: grasp success, CR/EMD (reference and twin-aware), CFR, IT, target and confusion rates, delivered and raw."""
 
 from __future__ import annotations
 
@@ -6,15 +6,19 @@ import argparse
 import json
 import sys
 
-from app.commands.sample import add_sampler_arguments, resolve_checkpoint
-from model.detector import Detector
+from dataclasses import replace
+
+from app.commands.sample import add_sampler_arguments, pipeline_from_args, request_from_args
 from model.errors import LGrasp6DError
-from model.evaluate import METRICS, evaluate
+from model.evaluate import evaluate
 from model.ga6d_io import Dataset
 
 LABELS = {
+    "success_rate": "grasp success (collision-free, on the named object)",
     "cr": "coverage rate (CR)",
+    "cr_twin": "coverage rate, twin-aware",
     "emd": "earth mover's distance (EMD)",
+    "emd_twin": "earth mover's distance, twin-aware",
     "cfr": "collision-free rate (CFR)",
     "it_s": "inference time per pair (IT, s)",
     "target_rate": "target rate",
@@ -34,39 +38,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.n < 1:
-        raise LGrasp6DError(f"--n must be >= 1, got {args.n}")
     if args.max_pairs is not None and args.max_pairs < 1:
         raise LGrasp6DError(f"--max-pairs must be >= 1, got {args.max_pairs}")
+    request = request_from_args(args)
     dataset = Dataset(args.data)
-    detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
-    # fail on bad sampler settings before the first pair, not after a progress bar appears
-    detector.check_request("x", args.n, args.sampler, args.steps, 1)
-    npg = detector.guidance(args.npg)
-    result = evaluate(
-        detector,
-        dataset,
-        split=args.split,
-        n=args.n,
-        sampler=args.sampler,
-        steps=args.steps,
-        w=args.w,
-        npg=npg,
-        seed=args.seed,
-        max_pairs=args.max_pairs,
-        fine_grained=args.fine_grained,
-    )
+    pipeline = pipeline_from_args(args)
+    pipeline.validate(replace(request, prompt="x"))  # bad settings fail before the first pair, not after a progress bar
+    result = evaluate(pipeline.detector, dataset, split=args.split, request=request, max_pairs=args.max_pairs,
+                      fine_grained=args.fine_grained, pipeline=pipeline)
     if args.json:
-        print(json.dumps({**result.to_dict(), "npg": npg, "w": args.w if npg else None}))
+        print(json.dumps(result.to_dict()))
         return 0
     if result.pairs == 0:
         reasons = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in result.skipped_scenes.items() if v)
         print(f"no scene-prompt pairs in the {args.split} split of {args.data} (scenes skipped: {reasons or 'none'})", file=sys.stderr)
+    s = result.settings
     width = max(len(v) for v in LABELS.values())
-    print(f"{'guidance':<{width}}  {f'NPG w = {args.w:g}' if npg else 'none (plain conditional)'}")
+    print(f"{'guidance':<{width}}  {f'NPG w = {args.w:g}' if s['npg'] else 'none (plain conditional)'}")
+    how = "raw samples only (--raw)" if s["raw_only"] else (
+        f"K = {s['oversample']}, repair {'on' if s['repair'] else 'off'}, ranked by {s['evaluator'] or 'support'}")
+    print(f"{'delivery':<{width}}  {how}")
     print(f"{'pairs':<{width}}  {result.pairs}")
-    for key in METRICS:
-        value = result.metrics[key]
-        shown = "n/a" if value is None else f"{value:.4f}"
-        print(f"{LABELS[key]:<{width}}  {shown:>8}  ({result.pairs_per_metric[key]} pairs)")
+    print(f"{'':<{width}}  {'delivered':>9}  {'raw':>9}")
+    for key in LABELS:
+        cells = ["n/a" if m[key] is None else f"{m[key]:.4f}" for m in (result.metrics, result.raw)]
+        print(f"{LABELS[key]:<{width}}  {cells[0]:>9}  {cells[1]:>9}  ({result.pairs_per_metric[key]} pairs)")
+    for name, coll in (("delivered", result.collisions), ("raw", result.raw_collisions)):
+        if coll:
+            print(f"collisions, {name}: " + ", ".join(f"{k} {v:.3f}" for k, v in coll.items()))
     return 0

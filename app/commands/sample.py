@@ -1,4 +1,4 @@
-"""``lgrasp6d sample``: detect grasps for one prompt in one scene; write an ``.npz`` and/or print JSON."""
+"""``lgrasp6d sample``: the detection pipeline for one prompt in one scene; write an ``.npz`` and/or print JSON."""
 
 from __future__ import annotations
 
@@ -6,9 +6,13 @@ import argparse
 import json
 from pathlib import Path
 
-from model.detector import DEFAULT_DDIM_STEPS, Detector
+import numpy as np
+
+from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W
+from model.detector import Detector
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
+from model.pipeline import DetectRequest, Delivery, Pipeline
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_CHECKPOINT = REPO / "checkpoints" / "lgrasp6d-minilm.pt"
@@ -50,17 +54,45 @@ def add_guidance_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options shared by ``sample`` and ``eval``."""
+    """Options shared by every command that detects: one detection request (``model.pipeline.DetectRequest``)."""
     parser.add_argument("--checkpoint", help="checkpoint file (default: checkpoints/lgrasp6d-minilm.pt in the repository, if present)")
     parser.add_argument("--data", required=True, help="a Grasp-Anything-6D folder")
-    parser.add_argument("--n", type=int, default=64, help="grasps per prompt (default 64)")
-    parser.add_argument("--sampler", choices=("ddpm", "ddim"), default="ddim", help="ddim (default) or ddpm (all T steps)")
-    parser.add_argument("--steps", type=int, help=f"sampler steps: DDIM 1..T (default {DEFAULT_DDIM_STEPS}), DDPM only T")
-    parser.add_argument("--w", type=float, default=0.2, help="negative guidance scale (default 0.2)")
+    parser.add_argument("--n", type=int, default=DEFAULT_N, help=f"grasps returned per prompt (default {DEFAULT_N})")
+    parser.add_argument("--sampler", choices=("ddpm", "ddim"), default=DEFAULT_SAMPLER, help="ddim (default) or ddpm (all T steps)")
+    parser.add_argument("--steps", type=int, help=f"DDIM steps 1..T (default {DEFAULT_STEPS}); DDPM runs all T")
+    parser.add_argument("--w", type=float, default=DEFAULT_W, help=f"negative guidance scale (default {DEFAULT_W:g})")
     add_guidance_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="random seed: the same seed gives the same grasps")
+    parser.add_argument("--raw", action="store_true", help="the plain diffusion samples as drawn: no checks-based filtering, repair or ranking")
+    parser.add_argument("--oversample", type=int, default=DEFAULT_OVERSAMPLE, metavar="K",
+                        help=f"sample K x n candidates to deliver n from (default {DEFAULT_OVERSAMPLE})")
+    parser.add_argument("--no-repair", dest="repair", action="store_false", help="do not try to free colliding grasps")
+    parser.add_argument("--no-evaluator", dest="evaluator", action="store_false",
+                        help="rank by support even when the checkpoint carries a learned grasp evaluator")
     parser.add_argument("--device", choices=("cpu", "cuda"), help="default: cuda when available, else cpu")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def request_from_args(args: argparse.Namespace, prompt: str = "-") -> DetectRequest:
+    """The detection request the shared options describe."""
+    if args.n < 1:
+        raise LGrasp6DError(f"--n must be >= 1, got {args.n}")
+    if args.oversample < 1:
+        raise LGrasp6DError(f"--oversample must be >= 1, got {args.oversample}")
+    negatives = tuple(getattr(args, "negative", None) or ())
+    return DetectRequest(
+        prompt=prompt, n=args.n, sampler=args.sampler, steps=args.steps, w=args.w, npg=args.npg, negatives=negatives,
+        negative_mode=getattr(args, "negative_mode", None), seed=args.seed, raw=args.raw, oversample=args.oversample,
+        repair=args.repair,
+    )
+
+
+def pipeline_from_args(args: argparse.Namespace) -> Pipeline:
+    """The detector of ``--checkpoint`` (or the default) in a pipeline; ``--no-evaluator`` drops its evaluator."""
+    detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
+    if not args.evaluator:
+        detector.evaluator = None
+    return Pipeline(detector)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,7 +106,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="negative branch: learned t~ (default without --negative), user = mean of the named "
         "negatives, both = mean of t~ and the named ones (default with --negative)",
     )
-    parser.add_argument("--out", help="write poses, widths, vectors, encode_s, sample_s to this .npz")
+    parser.add_argument("--out", help="write poses, widths, vectors, checks and timings (best first) to this .npz")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,29 +116,38 @@ def run(args: argparse.Namespace) -> int:
         raise LGrasp6DError(f"scene {args.scene!r} has no point cloud (pc/{args.scene}.npy) to detect grasps in")
     if not args.prompt.strip():
         raise LGrasp6DError("the prompt is empty: name the object to grasp, e.g. --prompt 'grasp the blue mug'")
-    mode = args.negative_mode or ("both" if args.negative else "learned")
-    detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
+    request = request_from_args(args, args.prompt)
+    pipeline = pipeline_from_args(args)
     points = dataset.load_points(args.scene)
-    det = detector.detect(
-        points,
-        args.prompt,
-        n=args.n,
-        sampler=args.sampler,
-        steps=args.steps,
-        w=args.w,
-        npg=args.npg,
-        negatives=args.negative,
-        negative_mode=mode,
-        seed=args.seed,
-    )
+    out = pipeline.run(points, request)
     if args.out:
-        det.save_npz(args.out)
+        save_delivery(out, args.out)
     if args.json:
-        print(json.dumps(det.to_dict()))
+        print(json.dumps(delivery_json(out)))
     else:
         where = f" -> {args.out}" if args.out else ""
-        print(
-            f"{len(det.widths)} grasps for {args.prompt!r} in {args.scene}{where} "
-            f"(encode {det.encode_s:.3f} s, sample {det.sample_s:.3f} s, total {det.total_s:.3f} s)"
-        )
+        kind = "raw samples" if request.raw else f"grasps ({out.passed} pass the checks)"
+        print(f"{len(out.widths)} {kind} for {args.prompt!r} in {args.scene}{where} "
+              f"(encode {out.timings['encode']:.3f} s, sample {out.timings['sample']:.3f} s, total {out.timings['total']:.3f} s)")
     return 0
+
+
+def delivery_json(out: Delivery) -> dict:
+    """What ``--json`` prints: the grasps best first with their checks, the raw/delivered counts and timings."""
+    return {"grasps": out.grasps(), "poses": out.poses.tolist(), "widths": out.widths.tolist(), "vectors": out.vectors.tolist(),
+            "raw": out.request.raw, "candidates": int(len(out.raw.widths)), "passed": out.passed, "npg": out.npg,
+            "evaluator": out.evaluator, "timings": out.timings,
+            "encode_s": out.timings["encode"], "sample_s": out.timings["sample"], "total_s": out.timings["total"]}
+
+
+def save_delivery(out: Delivery, path: str) -> Path:
+    """The ``.npz`` other commands read grasps from: poses, widths, vectors (best first), their checks, timings."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    v = out.verdicts
+    with open(path, "wb") as fh:  # a file object: numpy must not append ".npz" to the name
+        np.savez(fh, poses=out.poses, widths=out.widths, vectors=out.vectors, collision=v.collides, held_points=v.held,
+                 passed=v.passed, score=v.score, repair=np.array(v.repair, dtype=str),
+                 encode_s=np.float64(out.timings["encode"]), sample_s=np.float64(out.timings["sample"]),
+                 total_s=np.float64(out.timings["total"]))
+    return path

@@ -1,4 +1,4 @@
-"""``lgrasp6d synth --out DIR --scenes N --seed S [--workers K] [--grasp-anything-2d]``: synthetic tabletops with grasps."""
+"""``lgrasp6d synth --out DIR --scenes N --seed S [--first I] [--workers K] [--grasp-anything-2d]``: synthetic tabletops with grasps."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from model.errors import LGrasp6DError
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output root (Grasp-Anything-6D folders pc/, pc_mask/, grasp/, grasp_prompt/)")
     parser.add_argument("--scenes", type=int, required=True, help="number of scenes (ids synth-<seed>-<index>)")
+    parser.add_argument("--first", type=int, default=0, help="index of the first scene (default 0); scene i depends only on (seed, i)")
     parser.add_argument("--seed", type=int, default=0, help="run seed; the same seed gives the same bytes (default 0)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1); output does not depend on it")
     parser.add_argument(
@@ -24,13 +25,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
 
-def _warn_about_other_scenes(out: str, scenes: int, seed: int) -> None:
+def _warn_about_other_scenes(out: str, scenes: int, seed: int, first: int = 0) -> None:
     """Scenes already in ``out`` that this run will not rewrite are left alone, but the user should know."""
     try:
         existing = Dataset(out).scene_ids()
     except LGrasp6DError:
         return  # no dataset there yet
-    ours = {scene_id(seed, i) for i in range(scenes)}
+    ours = {scene_id(seed, i) for i in range(first, first + scenes)}
     other = [s for s in existing if s not in ours]
     if other:
         print(f"lgrasp6d synth: warning: {len(other)} scene(s) already in {out} are not part of this run and stay as they are "
@@ -40,10 +41,10 @@ def _warn_about_other_scenes(out: str, scenes: int, seed: int) -> None:
 def run(args: argparse.Namespace) -> int:
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise LGrasp6DError(f"--out {args.out} exists and is not a folder")
-    _warn_about_other_scenes(args.out, args.scenes, args.seed)
+    _warn_about_other_scenes(args.out, args.scenes, args.seed, args.first)
     report = synthesize(
         args.out, args.scenes, args.seed, workers=args.workers, with_2d=args.grasp_anything_2d,
-        progress=not args.quiet and sys.stderr.isatty(),
+        progress=not args.quiet and sys.stderr.isatty(), first=args.first,
     )
     if not args.quiet:
         summary = report.summary()

@@ -10,12 +10,13 @@ import torch
 
 from model.checkpoint import save_checkpoint
 from model.detector import Detector, _shared_encoder
-from model.evaluate import METRICS, eval_pairs, evaluate, final_noun, has_same_category_distractor
+from model.evaluate import COLLISION_KEYS, METRICS, eval_pairs, evaluate, final_noun, has_same_category_distractor
 from model.ga6d_io import Dataset, write_mask, write_points, write_prompts
 from model.network import LGrasp6DNet
+from model.pipeline import DetectRequest
 
 REPO = Path(__file__).resolve().parents[2]
-FAST = dict(n=6, steps=3)
+FAST = dict(request=DetectRequest(prompt="-", n=6, steps=3))
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +49,10 @@ def test_complete_scenes_use_every_metric(detector, scenes):
     out = result.to_dict()
     assert set(METRICS) | {"pairs", "pairs_per_metric", "skipped_scenes"} <= set(out)
     assert out["pairs"] == 4 and out["pairs_per_metric"] == {k: 4 for k in METRICS}
+    assert set(out["raw"]) >= set(METRICS) | {"collisions"} and set(out["collisions"]) == set(COLLISION_KEYS)
+    assert out["cr_twin"] >= out["cr"] - 1e-12 and out["raw"]["cr_twin"] >= out["raw"]["cr"] - 1e-12
+    assert out["success_rate"] <= min(out["cfr"], out["target_rate"]) + 1e-12
+    assert all(r["passed"] <= 6 for r in result.per_pair)
     assert 0 <= out["cr"] <= 1 and out["emd"] > 0 and 0 <= out["cfr"] <= 1 and out["it_s"] > 0
     assert 0 <= out["target_rate"] <= 1 and 0 <= out["confusion_rate"] <= 1
     assert len(result.per_pair) == 4 and result.per_pair[0]["scene"] == eval_pairs(scenes, "test")[0][0].scene_id
@@ -64,7 +69,8 @@ def test_partial_real_scenes_skip_what_they_lack(detector, sample_points, tmp_pa
     write_points(tmp_path, "only-pc", points)
     result = evaluate(detector, Dataset(tmp_path), split="all", progress=False, **FAST)
     assert result.pairs == 2 and result.skipped_scenes["no_prompts"] == 1
-    assert result.pairs_per_metric == {"cr": 0, "emd": 0, "cfr": 2, "it_s": 2, "target_rate": 1, "confusion_rate": 0}
+    assert result.pairs_per_metric == {"cr": 0, "emd": 0, "cr_twin": 0, "emd_twin": 0, "cfr": 2, "it_s": 2, "target_rate": 1,
+                                       "confusion_rate": 0, "success_rate": 1}
     assert result.metrics["cr"] is None and result.metrics["emd"] is None and result.metrics["cfr"] is not None
     fine = evaluate(detector, Dataset(tmp_path), split="all", fine_grained=True, progress=False, **FAST)
     assert fine.pairs == 2

@@ -1,0 +1,369 @@
+"""The one detection pipeline the viewer, the REST API and every command call.
+
+A :class:`DetectRequest` holds every setting of a detection and its default, written once here.
+:meth:`Pipeline.run` turns it into grasps a robot can use, in five stages:
+
+1. **sample** ``oversample * n`` raw grasps in one batch (the scene's encoding is kept per scene
+   and seed, so a further prompt on a scene already shown skips the encoder);
+2. **check** each exactly: does the gripper marker hold a scene point (the CFR rule), how many
+   points lie between the fingers (the closing volume);
+3. **repair**, when fewer than ``n`` candidates pass, colliding grasps where a small move frees them (:data:`REPAIR_MOVES`: back off along
+   the approach axis, open wider up to the gripper's limit, turn a little about the approach
+   axis), re-checked after the move;
+4. **score** without ground truth: the checkpoint's learned grasp evaluator when it carries one
+   (:mod:`model.evaluator`), else the twin-aware support (how many candidates agree);
+5. **deliver** ``n`` grasps, those that pass the checks first, best score first; when fewer than
+   ``n`` pass, the tail holds the best failing ones, flagged, so every figure is over ``n``.
+
+Only the cloud, the prompt and the model are used: ground-truth masks and grasps are for scoring
+(``model.evaluate``), never for choosing. ``raw=True`` returns the plain samples as drawn, with
+their checks, for research comparisons (the paper's protocol).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from model.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points, _digest
+from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W  # noqa: F401 (DEFAULT_STEPS: see steps)
+from model.diffusion import NegativeMode
+from model.errors import InputError
+from model.grasp import MAX_WIDTH, poses_to_vectors
+from model.gripper import grasp_checks
+from model.metrics import twin_distances
+
+MAX_CANDIDATES = 2048  # K * n never exceeds this
+MIN_HELD_POINTS = 1  # a grasp must hold at least this many scene points between its fingers
+SUPPORT_RADIUS = 0.4  # the CR threshold, in the 7-D grasp space (twin-aware)
+SCENE_CACHE_SIZE = 8
+REPAIR_SPARE = 8  # colliders repaired beyond twice the shortfall (some repairs fail)
+
+Sampler = Literal["ddim", "ddpm"]
+
+
+@dataclass(frozen=True)
+class Move:
+    """A repair: back off ``back`` m along the approach axis, open ``wider`` m more, turn ``turn`` rad about the approach axis."""
+
+    name: str
+    back: float = 0.0
+    wider: float = 0.0
+    turn: float = 0.0
+
+
+# Tried in this order; the first that frees a grasp and keeps points between its fingers wins.
+# Chosen by measurement on the validation folder (MODEL_CARD.md, "Delivered grasps").
+REPAIR_MOVES: tuple[Move, ...] = (
+    Move("open 2 cm", wider=0.02),
+    Move("back 1 cm", back=0.01),
+    Move("back 1 cm, open 2 cm", back=0.01, wider=0.02),
+    Move("open 4 cm", wider=0.04),
+    Move("back 2 cm", back=0.02),
+    Move("back 2 cm, open 4 cm", back=0.02, wider=0.04),
+    Move("turn +15°", turn=np.radians(15)),
+    Move("turn -15°", turn=np.radians(-15)),
+    Move("back 3 cm, open 6 cm", back=0.03, wider=0.06),
+)
+
+
+@dataclass(frozen=True)
+class DetectRequest:
+    """Everything a detection depends on; the same request on the same points gives the same grasps.
+
+    ``npg=None`` follows the checkpoint's default guidance; ``negative_mode=None`` is ``"both"``
+    when ``negatives`` are named, else ``"learned"``. ``steps``: DDIM step count (None:
+    ``DEFAULT_STEPS``); DDPM always runs all T (None or T). ``raw`` returns the ``n`` samples as drawn, unchecked and unranked.
+    """
+
+    prompt: str
+    n: int = DEFAULT_N
+    sampler: Sampler = DEFAULT_SAMPLER
+    steps: int | None = None  # None: DDIM-DEFAULT_STEPS, or all T for DDPM
+    w: float = DEFAULT_W
+    npg: bool | None = None
+    negatives: tuple[str, ...] = ()
+    negative_mode: NegativeMode | None = None
+    seed: int = 0
+    raw: bool = False
+    oversample: int = DEFAULT_OVERSAMPLE
+    repair: bool = True
+
+    def resolved_negative_mode(self, npg: bool) -> NegativeMode:
+        """The negative-prompt mode this request uses under guidance ``npg`` (one rule for every front end)."""
+        if not npg:
+            return "learned"
+        if self.negative_mode is not None:
+            return self.negative_mode
+        return "both" if self.negatives else "learned"
+
+    def candidates(self) -> int:
+        """How many raw grasps stage 1 samples."""
+        return self.n if self.raw else min(self.n * self.oversample, max(MAX_CANDIDATES, self.n))
+
+
+@dataclass
+class Verdicts:
+    """Per returned grasp ``(n,)``: the exact checks, the repair applied, the score and why it passed or not."""
+
+    collides: np.ndarray  # bool: the marker holds a scene point (CFR rule)
+    held: np.ndarray  # int: scene points in the closing volume
+    passed: np.ndarray  # bool: collision-free and holds at least MIN_HELD_POINTS points
+    score: np.ndarray  # float: the ranking score (evaluator probability or support)
+    support: np.ndarray  # int: candidates within SUPPORT_RADIUS (twin-aware)
+    repair: list[str]  # the move that freed the grasp, "" for none
+    evaluator: np.ndarray | None = None  # float: the evaluator's P(success), when it ran
+
+    def reason(self, i: int) -> str:
+        """One line for grasp ``i``: ``ok``, ``ok (repaired: …)``, or what failed."""
+        bad = []
+        if self.collides[i]:
+            bad.append("collides with the scene")
+        if self.held[i] < MIN_HELD_POINTS:
+            bad.append("nothing between the fingers")
+        if bad:
+            return "; ".join(bad)
+        return f"ok (repaired: {self.repair[i]})" if self.repair[i] else "ok"
+
+    def record(self, i: int) -> dict[str, Any]:
+        """Grasp ``i``'s checks as JSON-ready fields."""
+        return {
+            "collision": bool(self.collides[i]),
+            "held_points": int(self.held[i]),
+            "passed": bool(self.passed[i]),
+            "score": float(self.score[i]),
+            "support": int(self.support[i]),
+            "repair": self.repair[i] or None,
+            "evaluator": None if self.evaluator is None else float(self.evaluator[i]),
+            "reason": self.reason(i),
+        }
+
+
+@dataclass
+class Delivery:
+    """What :meth:`Pipeline.run` returns: ``n`` grasps best first, their verdicts, and the raw samples they came from."""
+
+    request: DetectRequest
+    npg: bool
+    poses: np.ndarray  # (n, 4, 4) camera frame
+    widths: np.ndarray  # (n,) m
+    vectors: np.ndarray  # (n, 7) ours
+    verdicts: Verdicts
+    raw: Detection  # every sample as drawn (oversample * n, or n with raw=True)
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage and "total"
+    evaluator: str | None = None  # which evaluator ranked (None: support)
+
+    @property
+    def raw_sample(self) -> Detection:
+        """The first ``n`` raw samples: i.i.d. draws, what a plain ``n``-grasp sampler returns (the paper's protocol)."""
+        n = self.request.n
+        r = self.raw
+        return Detection(r.poses[:n], r.widths[:n], r.vectors[:n], r.encode_s, r.sample_s, r.total_s, r.negative)
+
+    @property
+    def passed(self) -> int:
+        return int(self.verdicts.passed.sum())
+
+    def grasps(self) -> list[dict[str, Any]]:
+        """The delivered grasps best first, JSON-ready (rank, pose, width, vector and checks)."""
+        return [
+            {"rank": i + 1, "pose": self.poses[i].tolist(), "width": float(self.widths[i]), "vector": self.vectors[i].tolist(),
+             **self.verdicts.record(i)}
+            for i in range(len(self.widths))
+        ]
+
+
+class SceneCache:
+    """The last few scene encodings, keyed by (points digest, seed); thread-safe."""
+
+    def __init__(self, size: int = SCENE_CACHE_SIZE) -> None:
+        self.size = size
+        self._items: OrderedDict[tuple[str, int], EncodedScene] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, detector: Detector, points: np.ndarray, seed: int) -> EncodedScene:
+        """The encoding of ``points`` for ``seed``: kept, or made now and kept."""
+        pts = _check_points(points)
+        key = (_digest(pts), int(seed))
+        with self._lock:
+            hit = self._items.get(key)
+            if hit is not None:
+                self._items.move_to_end(key)
+                return hit
+        encoded = detector.encode_scene(pts, seed)
+        with self._lock:
+            self._items[key] = encoded
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+        return encoded
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
+# -- pure stages ------------------------------------------------------------------------------------
+def check(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 2: ``(M,)`` collides (CFR rule), ``(M,)`` points held in the closing volume."""
+    return grasp_checks(points, poses, widths)
+
+
+def apply_move(poses: np.ndarray, widths: np.ndarray, move: Move) -> tuple[np.ndarray, np.ndarray]:
+    """The grasps after ``move``: palm backed off along -z, yaw about the approach axis, width opened (capped)."""
+    out = np.array(poses, dtype=np.float64, copy=True)
+    if move.turn:
+        c, s = np.cos(move.turn), np.sin(move.turn)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        out[:, :3, :3] = out[:, :3, :3] @ rz
+    if move.back:
+        out[:, :3, 3] -= move.back * out[:, :3, 2]
+    return out, np.minimum(np.asarray(widths, dtype=np.float64) + move.wider, MAX_WIDTH)
+
+
+def repair(
+    points: np.ndarray, poses: np.ndarray, widths: np.ndarray, moves: Sequence[Move] = REPAIR_MOVES
+) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray, np.ndarray]:
+    """Stage 3: try ``moves`` in order on every grasp (all moves in one batch of checks); keep the first that frees it.
+
+    Returns the poses, widths, the move name per grasp ("" where none freed it, the grasp then
+    unchanged), and the re-checked collides / held arrays.
+    """
+    m = len(widths)
+    names = [""] * m
+    if m == 0 or not moves:
+        c, h = check(points, poses, widths) if m else (np.zeros(0, bool), np.zeros(0, int))
+        return np.asarray(poses, float), np.asarray(widths, float), names, c, h
+    moved = [apply_move(poses, widths, mv) for mv in moves]
+    all_poses = np.concatenate([p for p, _ in moved])
+    all_widths = np.concatenate([w for _, w in moved])
+    collides, held = check(points, all_poses, all_widths)
+    ok = (~collides & (held >= MIN_HELD_POINTS)).reshape(len(moves), m)
+    first = np.where(ok.any(0), ok.argmax(0), -1)
+    out_p, out_w = np.array(poses, float, copy=True), np.array(widths, float, copy=True)
+    out_c, out_h = np.ones(m, bool), np.zeros(m, int)
+    base_c, base_h = check(points, poses, widths)
+    for i in range(m):
+        k = first[i]
+        if k < 0:
+            out_c[i], out_h[i] = base_c[i], base_h[i]
+            continue
+        j = k * m + i
+        out_p[i], out_w[i], out_c[i], out_h[i] = all_poses[j], all_widths[j], collides[j], held[j]
+        names[i] = moves[k].name
+    return out_p, out_w, names, out_c, out_h
+
+
+def support(vectors: np.ndarray, radius: float = SUPPORT_RADIUS) -> np.ndarray:
+    """``(M,)`` int: other candidates within ``radius`` of each, by the twin-aware distance (a density estimate)."""
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.shape[0] == 0:
+        return np.zeros(0, dtype=int)
+    return (twin_distances(v, v) < radius).sum(1) - 1
+
+
+def deliver_order(passed: np.ndarray, score: np.ndarray, n: int) -> np.ndarray:
+    """Stage 5: indices of the ``n`` grasps to return: passing ones by score, then the best failing ones."""
+    order = np.lexsort((-np.asarray(score, float), ~np.asarray(passed, bool)))
+    return order[:n]
+
+
+# -- the pipeline -----------------------------------------------------------------------------------
+class Pipeline:
+    """A detector (and the grasp evaluator its checkpoint carries) behind :meth:`run`; one per process is enough."""
+
+    def __init__(self, detector: Detector, cache_size: int = SCENE_CACHE_SIZE) -> None:
+        self.detector = detector
+        self.scenes = SceneCache(cache_size)
+
+    @property
+    def evaluator_name(self) -> str | None:
+        ev = getattr(self.detector, "evaluator", None)
+        return None if ev is None else ev.name
+
+    def validate(self, request: DetectRequest) -> bool:
+        """Check a request before it is queued (one-line InputError); the guidance it will use."""
+        det = self.detector
+        det.check_request(request.prompt, request.n, request.sampler, request.steps)
+        for name in ("oversample",):
+            value = getattr(request, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise InputError(f"{name} must be an integer >= 1, got {value!r}")
+        npg = det.guidance(request.npg)
+        mode = request.resolved_negative_mode(npg)
+        if request.negatives and not npg:
+            raise InputError("negative prompts need negative guidance; turn negative guidance on")
+        if npg and mode in ("user", "both") and not request.negatives:
+            raise InputError(f"negative mode {mode!r} needs at least one negative prompt")
+        return npg
+
+    def run(
+        self,
+        points: np.ndarray,
+        request: DetectRequest,
+        *,
+        callback: ProgressCallback | None = None,
+        every: int = 1,
+        cancel: threading.Event | None = None,
+    ) -> Delivery:
+        """Detect, check, repair, score and deliver ``request.n`` grasps for ``points`` ``(N, 6)``."""
+        start = time.perf_counter()
+        npg = self.validate(request)
+        pts = _check_points(points)
+        scene = self.scenes.get(self.detector, pts, request.seed)
+        t_enc = time.perf_counter()
+        mode = request.resolved_negative_mode(npg)
+        raw = self.detector.detect(
+            pts, request.prompt, n=request.candidates(), sampler=request.sampler,
+            steps=request.steps, w=request.w, npg=npg,
+            negatives=request.negatives if npg and mode != "learned" else (), negative_mode=mode,
+            seed=request.seed, callback=callback, every=every, cancel=cancel, scene=scene,
+        )
+        t_sample = time.perf_counter()
+        xyz = pts[:, :3].astype(np.float64)
+        collides, held = check(xyz, raw.poses, raw.widths)
+        t_check = time.perf_counter()
+        poses, widths = raw.poses, raw.widths
+        names = [""] * len(widths)
+        vectors = raw.vectors
+        passed = ~collides & (held >= MIN_HELD_POINTS)
+        need = request.n - int(passed.sum())
+        if request.repair and not request.raw and need > 0 and collides.any():
+            # Only as many repairs as the delivery can use: the most supported colliders first.
+            colliders = np.nonzero(collides)[0]
+            idx = colliders[np.argsort(-support(vectors[colliders]), kind="stable")[: 2 * need + REPAIR_SPARE]]
+            rp, rw, rn, rc, rh = repair(xyz, poses[idx], widths[idx])
+            poses, widths = poses.copy(), widths.copy()
+            poses[idx], widths[idx], collides[idx], held[idx] = rp, rw, rc, rh
+            for j, i in enumerate(idx):
+                names[i] = rn[j]
+            vectors = poses_to_vectors(poses, widths)
+        t_repair = time.perf_counter()
+        passed = ~collides & (held >= MIN_HELD_POINTS)
+        sup = support(vectors)
+        probs = None
+        evaluator = getattr(self.detector, "evaluator", None)
+        if evaluator is not None and not request.raw:
+            text = self.detector.encode_text([request.prompt.strip()])[0]
+            probs = evaluator.predict(scene.context, text, xyz, pts[:, 3:6], poses, widths)
+            score = probs
+        else:
+            score = sup / max(len(sup) - 1, 1)
+        order = np.arange(len(widths)) if request.raw else deliver_order(passed, score, request.n)
+        t_score = time.perf_counter()
+        verdicts = Verdicts(collides[order], held[order], passed[order], np.asarray(score, float)[order], sup[order],
+                            [names[i] for i in order], None if probs is None else probs[order])
+        timings = {"encode": t_enc - start + raw.encode_s, "sample": raw.sample_s, "check": t_check - t_sample,
+                   "repair": t_repair - t_check, "score": t_score - t_repair, "total": t_score - start}
+        return Delivery(request, npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
+                        None if request.raw or evaluator is None else evaluator.name)
+
+
+def with_defaults(request: DetectRequest, **changes: Any) -> DetectRequest:
+    """A copy of ``request`` with ``changes`` (None values keep the request's own)."""
+    return replace(request, **{k: v for k, v in changes.items() if v is not None})
