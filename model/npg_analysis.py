@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from model.defaults import DEFAULT_STEPS, DEFAULT_W
 from model.errors import InputError, LGrasp6DError
 from model.metrics import grasp_landing
 
@@ -109,16 +110,20 @@ def sample_npg_sets(
     *,
     scene: str = "",
     n: int = 1000,
-    steps: int = 20,
-    w: float = 0.2,
+    steps: int = DEFAULT_STEPS,
+    w: float = DEFAULT_W,
     seed: int = 0,
 ) -> NPGAnalysis:
     """Sample ``n`` grasps per prompt with and without NPG (DDIM ``steps``); count landings where masks exist.
 
-    Object ``i`` uses seed ``seed + i`` in both settings (paired noise). ``detector`` is a
-    :class:`model.detector.Detector` (anything with its ``detect``).
+    Object ``i`` uses seed ``seed + i`` in both settings (paired noise). The detection pipeline
+    returns the raw samples (``raw=True``): the figure is about the sampler's distribution.
     """
     import time
+
+    from model.pipeline import DetectRequest, Pipeline
+
+    pipeline = Pipeline(detector)
 
     prompts = list(prompts)
     if not prompts:
@@ -131,7 +136,7 @@ def sample_npg_sets(
         res = ObjectResult(index=i, prompt=prompt)
         for name in SETTINGS:
             start = time.perf_counter()
-            det = detector.detect(points, prompt, n=int(n), sampler="ddim", steps=steps, w=w, npg=name == "with NPG", seed=seed + i)
+            det = pipeline.run(points, DetectRequest(prompt, n=int(n), steps=steps, w=w, npg=name == "with NPG", seed=seed + i, raw=True))
             res.seconds[name] = time.perf_counter() - start
             res.vectors[name], res.poses[name], res.widths[name] = det.vectors, det.poses, det.widths
             if i in masks:

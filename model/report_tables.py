@@ -1,6 +1,8 @@
 """The model card's tables: one evaluation per configuration, on the same scene-prompt pairs.
 
-Main table (NPG at w = 0.2 vs the plain conditional model), sampling steps (DDIM 10/20/50/100,
+Every row is one evaluation, shown twice: the raw samples (the paper's protocol) and the grasps
+the detection pipeline delivers. Main table (NPG at w = 0.2 vs the plain conditional model), the
+delivery table (candidates K, repair, ranking by support or by the learned evaluator), sampling steps (DDIM 10/20/50/100,
 DDPM 200), guidance scale (w = 0.1 … 2.0) and the fine-grained subset (scenes with a
 same-category distractor) with two sampling seeds each, so a difference can be compared with
 the seed-to-seed spread.
@@ -8,40 +10,60 @@ the seed-to-seed spread.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Callable
 
 from model.detector import Detector
+from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_STEPS, DEFAULT_W
 from model.evaluate import evaluate
 from model.ga6d_io import Dataset
+from model.pipeline import DetectRequest, Pipeline
 
-COLUMNS = ("cr", "emd", "cfr", "it_s", "target_rate", "confusion_rate")
-HEADERS = ("CR ↑", "EMD ↓", "CFR ↑", "IT (s) ↓", "target ↑", "confusion ↓")
+COLUMNS = ("success_rate", "cr", "cr_twin", "emd", "emd_twin", "cfr", "target_rate", "confusion_rate", "it_s")
+HEADERS = ("success ↑", "CR ↑", "CR twin ↑", "EMD ↓", "EMD twin ↓", "CFR ↑", "target ↑", "confusion ↓", "IT (s) ↓")
 
 
 @dataclass(frozen=True)
 class Run:
+    """One configuration: a detection request's settings, and whether the pipeline ranks with the learned evaluator."""
+
     table: str
     label: str
     sampler: str = "ddim"
-    steps: int | None = 20
-    w: float = 0.2
+    steps: int | None = DEFAULT_STEPS
+    w: float = DEFAULT_W
     npg: bool = True
     seed: int = 0
     fine_grained: bool = False
+    oversample: int = DEFAULT_OVERSAMPLE
+    repair: bool = True
+    evaluator: bool = True
+
+    def request(self) -> DetectRequest:
+        return DetectRequest(prompt="-", n=DEFAULT_N, sampler=self.sampler, steps=self.steps, w=self.w, npg=self.npg,
+                             seed=self.seed, oversample=self.oversample, repair=self.repair)
 
 
-def runs(main_steps: int = 20) -> list[Run]:
-    """Every configuration the card reports."""
+def runs(main_steps: int = DEFAULT_STEPS) -> list[Run]:
+    """Every configuration the card reports; each row is evaluated once and shown raw and delivered."""
     out = [
-        Run("main", f"LGrasp6D, NPG w = 0.2 (DDIM-{main_steps})", steps=main_steps),
+        Run("main", f"LGrasp6D, NPG w = {DEFAULT_W:g} (DDIM-{main_steps})", steps=main_steps),
         Run("main", f"without NPG (DDIM-{main_steps})", steps=main_steps, npg=False),
+    ]
+    out += [
+        Run("delivery", "K = 1, no repair, support", npg=False, oversample=1, repair=False, evaluator=False),
+        Run("delivery", "K = 1, repair, support", npg=False, oversample=1, evaluator=False),
+        Run("delivery", "K = 2, repair, support", npg=False, oversample=2, evaluator=False),
+        Run("delivery", f"K = {DEFAULT_OVERSAMPLE}, repair, support", npg=False, evaluator=False),
+        Run("delivery", "K = 2, repair, evaluator", npg=False, oversample=2),
+        Run("delivery", f"K = {DEFAULT_OVERSAMPLE}, repair, evaluator", npg=False),
     ]
     out += [Run("steps", f"DDIM-{s}", steps=s) for s in (10, 20, 50, 100)] + [Run("steps", "DDPM-200", sampler="ddpm", steps=None)]
     out += [Run("w", f"w = {w}", steps=main_steps, w=w) for w in (0.1, 0.2, 0.5, 1.0, 2.0)]
     for seed in (0, 1):
         out += [
-            Run("fine", f"NPG w = 0.2, seed {seed}", steps=main_steps, seed=seed, fine_grained=True),
+            Run("fine", f"NPG w = {DEFAULT_W:g}, seed {seed}", steps=main_steps, seed=seed, fine_grained=True),
             Run("fine", f"without NPG, seed {seed}", steps=main_steps, npg=False, seed=seed, fine_grained=True),
         ]
     return out
@@ -57,12 +79,15 @@ def run_all(
 ) -> list[tuple[Run, dict]]:
     """Evaluate each configuration; ``on_result`` sees each as it finishes (long runs print as they go)."""
     results = []
+    with_evaluator = Pipeline(detector)
+    plain = Pipeline(copy.copy(detector))
+    plain.detector.evaluator = None
     for run in runs():
         if only and run.table not in only:
             continue
         res = evaluate(
-            detector, dataset, split=split, n=64, sampler=run.sampler, steps=run.steps, w=run.w, npg=run.npg,
-            seed=run.seed, max_pairs=max_pairs, fine_grained=run.fine_grained, progress=False,
+            detector, dataset, split=split, request=run.request(), max_pairs=max_pairs, fine_grained=run.fine_grained,
+            progress=False, pipeline=with_evaluator if run.evaluator else plain,
         ).to_dict()
         results.append((run, res))
         if on_result:
@@ -75,17 +100,21 @@ def _cell(value: float | None) -> str:
 
 
 def markdown(results: list[tuple[Run, dict]]) -> str:
-    """One Markdown table per group, with the number of pairs each row used."""
-    titles = {"main": "Main table", "steps": "Sampling steps (NPG, w = 0.2)", "w": "Guidance scale",
+    """One Markdown table per group: each configuration's raw samples (the paper's protocol) and delivered grasps."""
+    titles = {"main": "Main table", "delivery": "Delivered grasps: candidates (K), repair, ranking (without NPG)",
+              "steps": f"Sampling steps (NPG, w = {DEFAULT_W:g})", "w": "Guidance scale",
               "fine": "Fine-grained subset (same-category distractor)"}
     lines: list[str] = []
     for table, title in titles.items():
         rows = [(r, res) for r, res in results if r.table == table]
         if not rows:
             continue
-        lines += [f"### {title}", "", "| configuration | " + " | ".join(HEADERS) + " | pairs |",
-                  "|---|" + "---|" * (len(HEADERS) + 1)]
+        lines += [f"### {title}", "", "| configuration | grasps | " + " | ".join(HEADERS) + " | pairs |",
+                  "|---|---|" + "---|" * (len(HEADERS) + 1)]
         for run, res in rows:
-            lines.append(f"| {run.label} | " + " | ".join(_cell(res.get(c)) for c in COLUMNS) + f" | {res['pairs']} |")
+            for kind, values in (("raw", res["raw"]), ("delivered", res)):
+                if kind == "raw" and table == "delivery" and run is not rows[0][0]:
+                    continue  # the delivery rows share one raw sample: shown once
+                lines.append(f"| {run.label} | {kind} | " + " | ".join(_cell(values.get(c)) for c in COLUMNS) + f" | {res['pairs']} |")
         lines.append("")
     return "\n".join(lines)

@@ -6,10 +6,13 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W
+
 MAX_GRASPS = 1024
 MAX_STEPS = 200
 MAX_PROMPT = 300
 MAX_NEGATIVES = 8
+MAX_OVERSAMPLE = 8
 
 Matrix4 = list[list[float]]
 
@@ -21,13 +24,16 @@ class DetectParams(BaseModel):
 
     scene_id: str | None = Field(None, description="a scene of the served dataset; omit when uploading a capture")
     prompt: str = Field(..., min_length=1, max_length=MAX_PROMPT, description="what to grasp, e.g. 'grasp the blue mug'")
-    n: int = Field(64, ge=1, le=MAX_GRASPS, description="number of grasps")
-    sampler: Literal["ddim", "ddpm"] = "ddim"
-    steps: int = Field(20, ge=1, le=MAX_STEPS, description="DDIM steps (DDPM always runs all T = 200)")
-    w: float = Field(0.2, ge=0.0, le=10.0, description="negative guidance scale")
+    n: int = Field(DEFAULT_N, ge=1, le=MAX_GRASPS, description="number of grasps returned")
+    sampler: Literal["ddim", "ddpm"] = DEFAULT_SAMPLER
+    steps: int = Field(DEFAULT_STEPS, ge=1, le=MAX_STEPS, description="DDIM steps (DDPM always runs all T = 200)")
+    w: float = Field(DEFAULT_W, ge=0.0, le=10.0, description="negative guidance scale")
     npg: bool | None = Field(None, description="negative prompt guidance on/off (default: the checkpoint's choice)")
     negatives: list[str] = Field(default_factory=list, max_length=MAX_NEGATIVES, description="prompts not to grasp")
     seed: int = Field(0, ge=0, le=2**31 - 1)
+    raw: bool = Field(False, description="return the diffusion samples as drawn: no filtering, repair or ranking")
+    oversample: int = Field(DEFAULT_OVERSAMPLE, ge=1, le=MAX_OVERSAMPLE, description="candidates sampled per returned grasp (K)")
+    repair: bool = Field(True, description="try to free colliding grasps (back off, open wider, small turns)")
 
     @field_validator("prompt")
     @classmethod
@@ -46,25 +52,39 @@ class DetectParams(BaseModel):
 
 
 class GraspOut(BaseModel):
-    rank: int = Field(..., description="1 = best (collision-free, on the prompted object, most supported)")
+    rank: int = Field(..., description="1 = best: passes the checks, highest score (no ground truth is used to rank)")
     pose: Matrix4 = Field(..., description="4x4 grasp pose in the camera frame (x right, y down, z forward; metres)")
     pose_base: Matrix4 | None = Field(None, description="the pose in the robot base frame, when a base pose is configured")
     width: float = Field(..., description="opening width, metres")
     collision: bool = Field(..., description="the gripper marker contains a scene point")
-    target: bool | None = Field(None, description="the closing volume holds the prompted object's points (when a mask is known)")
-    support: int = Field(..., description="sampled grasps within 0.4 of this one in the 7-D grasp space")
+    held_points: int = Field(..., description="scene points between the fingers (the closing volume)")
+    passed: bool = Field(..., description="collision-free and holds points between the fingers")
+    score: float = Field(..., description="the ranking score: the learned evaluator's P(success), or the relative support")
+    evaluator: float | None = Field(None, description="the learned grasp evaluator's P(success), when the checkpoint carries one")
+    repair: str | None = Field(None, description="the move that freed this grasp from a collision, if any")
+    reason: str = Field(..., description="'ok', 'ok (repaired: ...)', or what failed")
+    target: bool | None = Field(None, description="scoring only: the closing volume holds the mask's points (when the dataset has a mask)")
+    support: int = Field(..., description="candidates within 0.4 of this one in the 7-D grasp space (twin-aware)")
 
 
 class Timings(BaseModel):
     queue_ms: float
     encode_ms: float
     sample_ms: float
+    check_ms: float
+    repair_ms: float
+    score_ms: float
     total_ms: float
 
 
 class DetectResponse(BaseModel):
     grasps: list[GraspOut]
     timings: Timings
+    raw: bool = Field(False, description="these are the raw samples (the request asked for raw)")
+    candidates: int = Field(..., description="raw samples drawn (K x n, or n when raw)")
+    passed: int = Field(..., description="returned grasps that pass the checks")
+    evaluator: str | None = Field(None, description="the learned evaluator that ranked, or null (support)")
+    npg: bool = Field(..., description="negative prompt guidance was used")
     scene_id: str | None = None
     points: int = Field(..., description="points the model saw (8192)")
 

@@ -24,7 +24,6 @@ from pydantic import ValidationError
 
 from annotate.export import export_reviewed
 from annotate.review_store import ACCEPTED, REJECTED, ReviewConflict, ReviewError, ReviewStore
-from app import ranking
 from app.api.captures import depth_capture, points_capture
 from app.api.job_queue import JobQueue, QueueFull
 from app.api.schemas import DetectParams, DetectResponse, ExportRequest, ReachRequest, ReviewDecision
@@ -35,8 +34,8 @@ from app.prompt_match import match_prompt
 from app.scene_sources import SceneSource
 from model.detector import Detector
 from model.errors import InputError, LGrasp6DError
-from model.gripper import gripper_collides
 from model.metrics import grasp_landing
+from model.pipeline import DetectRequest, Pipeline
 
 STATIC = Path(__file__).resolve().parents[2] / "static"
 OPEN_PATHS = ("/", "/docs", "/openapi.json", "/docs/oauth2-redirect")
@@ -59,10 +58,12 @@ class ServiceState:
     queue_size: int = 8
     viewer_url: str | None = None
     queue: JobQueue = field(init=False)
+    pipeline: Pipeline | None = field(init=False)  # the one detection pipeline, with its scene-encoding cache
     scene_set: frozenset[str] = field(init=False)  # sources list their scenes once, when opened
 
     def __post_init__(self) -> None:
         self.queue = JobQueue(self.queue_size)
+        self.pipeline = Pipeline(self.detector) if self.detector is not None else None
         self.scene_set = frozenset(self.source.scene_ids())
 
 
@@ -230,44 +231,37 @@ def create_app(state: ServiceState) -> FastAPI:
         if state.detector is None:
             raise HTTPException(503, f"no model loaded: {state.detector_error}")
         params, points, mask, scene = await _params_and_points(request)
-        det = state.detector
-        det.check_request(params.prompt, params.n, params.sampler, None if params.sampler == "ddpm" else params.steps)
-
-        npg = det.guidance(params.npg)
+        request = DetectRequest(
+            prompt=params.prompt, n=params.n, sampler=params.sampler, steps=None if params.sampler == "ddpm" else params.steps,
+            w=params.w, npg=params.npg, negatives=tuple(params.negatives), seed=params.seed, raw=params.raw,
+            oversample=params.oversample, repair=params.repair,
+        )
+        state.pipeline.validate(request)
 
         def job():
             started = time.perf_counter()
-            d = det.detect(
-                points, params.prompt, n=params.n, sampler=params.sampler,
-                steps=None if params.sampler == "ddpm" else params.steps, w=params.w, npg=npg,
-                negatives=params.negatives if npg else (),
-                negative_mode="both" if params.negatives and npg else "learned", seed=params.seed,
-            )
-            return started, d
+            return started, state.pipeline.run(points, request)
 
         fut, queued = state.queue.submit(job)
-        started, d = await asyncio.wrap_future(fut)
-        collides = gripper_collides(points[:, :3], d.poses, d.widths)
+        started, out = await asyncio.wrap_future(fut)
         on_target = None
-        if mask is not None:
-            on_target, _ = grasp_landing(points[:, :3], {0: mask}, 0, d.poses, d.widths)
-        order, support = ranking.rank(d.vectors, ranking.GraspChecks(collides, on_target))
+        if mask is not None:  # scoring only: the order above never saw the mask
+            on_target, _ = grasp_landing(points[:, :3], {0: mask}, 0, out.poses, out.widths)
         T = state.T_base_camera
         grasps = [
             {
-                "rank": r + 1,
-                "pose": d.poses[i].tolist(),
-                "pose_base": (T @ d.poses[i]).tolist() if T is not None else None,
-                "width": float(d.widths[i]),
-                "collision": bool(collides[i]),
+                **{k: g[k] for k in ("rank", "pose", "width", "collision", "held_points", "passed", "score", "evaluator",
+                                     "repair", "reason", "support")},
+                "pose_base": (T @ out.poses[i]).tolist() if T is not None else None,
                 "target": None if on_target is None else bool(on_target[i]),
-                "support": int(support[i]),
             }
-            for r, i in enumerate(order)
+            for i, g in enumerate(out.grasps())
         ]
-        timings = {"queue_ms": (started - queued) * 1e3, "encode_ms": d.encode_s * 1e3, "sample_ms": d.sample_s * 1e3,
-                   "total_ms": d.total_s * 1e3}
-        return DetectResponse(grasps=grasps, timings=timings, scene_id=params.scene_id, points=int(points.shape[0]))
+        t = out.timings
+        timings = {"queue_ms": (started - queued) * 1e3, **{f"{k}_ms": t[k] * 1e3 for k in ("encode", "sample", "check", "repair", "score", "total")}}
+        return DetectResponse(grasps=grasps, timings=timings, scene_id=params.scene_id, points=int(points.shape[0]),
+                              raw=request.raw, candidates=int(len(out.raw.widths)), passed=out.passed,
+                              evaluator=out.evaluator, npg=out.npg)
 
     # ------------------------------------------------------------------------------- reach
     @app.post("/reach")

@@ -17,6 +17,7 @@ import numpy as np
 
 from app.commands.sample import resolve_checkpoint
 from model.atomic import write_atomic
+from model.defaults import DEFAULT_STEPS, DEFAULT_W
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.npg_analysis import SETTINGS, NPGAnalysis, embed_tsne, format_counts, sample_npg_sets
@@ -108,8 +109,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene", required=True, help="scene id (a file name in pc/ without .npy)")
     parser.add_argument("--out", required=True, help="the PNG to write")
     parser.add_argument("--n", type=int, default=1000, help="grasps per object and setting (default 1000)")
-    parser.add_argument("--steps", type=int, default=20, help="DDIM steps (default 20)")
-    parser.add_argument("--w", type=float, default=0.2, help="negative guidance scale (default 0.2)")
+    parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"DDIM steps (default {DEFAULT_STEPS})")
+    parser.add_argument("--w", type=float, default=DEFAULT_W, help=f"negative guidance scale (default {DEFAULT_W:g})")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (object i uses seed + i) and t-SNE random_state")
     parser.add_argument(
         "--prompt",

@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", required=True, help="a held-out Grasp-Anything-6D folder (e.g. lgrasp6d synth --seed 2)")
     parser.add_argument("--split", choices=("test", "train", "all"), default="all", help="pairs to use (default all: the folder is held out)")
     parser.add_argument("--max-pairs", type=int, default=None, metavar="K", help="first K scene-prompt pairs only")
-    parser.add_argument("--only", action="append", choices=("main", "steps", "w", "fine"), help="just these tables (repeatable)")
+    parser.add_argument("--only", action="append", choices=("main", "delivery", "steps", "w", "fine"), help="just these tables (repeatable)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     parser.add_argument("--out", help="write the Markdown tables here (and FILE.json beside it)")
 
@@ -29,8 +29,9 @@ def run(args: argparse.Namespace) -> int:
     dataset = Dataset(args.data)
 
     def show(run, res):
-        print(f"[{run.table}] {run.label}: " + json.dumps({k: res.get(k) for k in ("cr", "emd", "cfr", "it_s", "target_rate", "confusion_rate", "pairs")}),
-              file=sys.stderr, flush=True)
+        keys = ("success_rate", "cr_twin", "cfr", "target_rate", "confusion_rate", "it_s")
+        print(f"[{run.table}] {run.label}: delivered " + json.dumps({k: res.get(k) for k in keys})
+              + " raw " + json.dumps({k: res["raw"].get(k) for k in keys}) + f" pairs {res['pairs']}", file=sys.stderr, flush=True)
 
     results = run_all(detector, dataset, args.split, args.max_pairs, set(args.only or []) or None, on_result=show)
     text = markdown(results)

@@ -15,6 +15,7 @@ from model.gripper import REFERENCE_WIDTH, gripper_mesh
 COLOURS = {
     "denoising": (120, 170, 255),
     "collision": (230, 60, 50),
+    "empty": (150, 150, 150),
     "target": (40, 200, 90),
     "free": (40, 200, 90),
     "other object": (255, 160, 30),

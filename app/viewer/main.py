@@ -23,6 +23,7 @@ from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
 from app.scene_sources import SceneSource, open_source
 from app.viewer.session import ViewerSession
+from model.pipeline import Pipeline
 from app.commands.sample import DEFAULT_CHECKPOINT, load_detector
 from model.detector import Detector
 from model.errors import LGrasp6DError
@@ -50,6 +51,7 @@ class Viewer:
         self.T_base_camera = T_base_camera
         self.review_store = review_store
         self.detector = detector
+        self.pipeline = Pipeline(detector) if detector is not None else None  # one scene-encoding cache for every tab
         self.detector_error = detector_error
         self.compute_lock = threading.Lock()
         self.sessions: dict[int, ViewerSession] = {}
@@ -72,7 +74,7 @@ class Viewer:
             session = ViewerSession(
                 client, self.source, self.detector, self.compute_lock,
                 detector_error=self.detector_error, review_store=self.review_store,
-                robot=self.robot, T_base_camera=self.T_base_camera,
+                robot=self.robot, T_base_camera=self.T_base_camera, pipeline=self.pipeline,
             )
         except Exception:  # one tab's failure must not stop the server
             log.exception("building the viewer for client %s", client.client_id)

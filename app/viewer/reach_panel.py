@@ -53,7 +53,7 @@ class ReachPanel:
         gui = session.gui
         with gui.add_folder("Reachability", expand_by_default=False):
             self.enabled = gui.add_checkbox("Reachability", initial_value=False, hint=f"IK (pink) for {robot.urdf.name}")
-            self.show_robot = gui.add_checkbox("Show arm", initial_value=True)
+            self.show_robot = gui.add_checkbox("Show arm", initial_value=True, hint="draw the arm while reachability is on")
             cam = self.T_base_camera
             self.cam_position = gui.add_vector3("Camera in base (m)", initial_value=tuple(cam[:3, 3]), step=0.01)
             self.cam_rpy = gui.add_vector3(
@@ -65,7 +65,7 @@ class ReachPanel:
             self.load_button = gui.add_button("Load")
             self.summary = gui.add_markdown("")
             self.joints = gui.add_markdown("")
-        self.enabled.on_update(lambda _: self.refresh())
+        self.enabled.on_update(lambda _: (self._place_base(), self.refresh()))
         self.show_robot.on_update(lambda _: self._place_base())
         self.apply_button.on_click(lambda _: self.set_base_from_fields())
         self.save_button.on_click(lambda _: self.save())
@@ -74,10 +74,14 @@ class ReachPanel:
 
     # ---------------------------------------------------------------------------- base pose
     def _place_base(self) -> None:
-        """Put the gizmo and the arm at inv(T_base_camera) in the camera-frame world."""
+        """Put the gizmo and the arm at inv(T_base_camera) in the camera-frame world.
+
+        The arm is drawn only while reachability is on: standing between the default camera and
+        the table, it would hide the scene a user first looks at.
+        """
         scene = self.session.scene_api
         T_cam_base = np.linalg.inv(self.T_base_camera)
-        visible = bool(self.show_robot.value)
+        visible = bool(self.show_robot.value and self.enabled.value)
         self.gizmo = scene.add_transform_controls(
             BASE_NODE, scale=0.25, position=tuple(T_cam_base[:3, 3]), wxyz=_wxyz(T_cam_base[:3, :3]), visible=visible
         )

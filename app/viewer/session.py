@@ -17,13 +17,13 @@ import json
 import logging
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 import viser
 
-from app import ranking
+from app import grasp_labels
 from app.cloud_prep import Workspace
 from app.prompt_match import match_prompt
 from app.scene_sources import SceneSource, ViewScene
@@ -36,8 +36,9 @@ from model.detector import Detection, Detector, Progress
 from model.diffusion import Cancelled
 from model.errors import LGrasp6DError
 from model.evaluate import detection_metrics
-from model.gripper import gripper_collides
 from model.metrics import grasp_landing
+from model.defaults import DEFAULT_N, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W
+from model.pipeline import MIN_HELD_POINTS, Delivery, DetectRequest, Pipeline
 
 log = logging.getLogger(__name__)
 
@@ -54,51 +55,51 @@ OBJECT_PALETTE = np.array(
 
 
 @dataclass(frozen=True)
-class DetectSettings:
-    """Everything a detection depends on; the same settings and seed give the same grasps."""
+class DetectSettings(DetectRequest):
+    """A detection request (every default from ``model.pipeline``) plus the viewer's comparison toggle."""
 
-    prompt: str
-    n: int = 64
-    sampler: str = "ddim"
-    steps: int = 20
-    seed: int = 0
-    npg: bool = True
-    w: float = 0.2
     compare: bool = False
-    negatives: tuple[str, ...] = ()
-    negative_mode: str = "learned"
+
+    def request(self) -> DetectRequest:
+        """The pipeline request these settings hold."""
+        return DetectRequest(**{f.name: getattr(self, f.name) for f in fields(DetectRequest)})
 
 
 @dataclass
 class Result:
-    """A finished detection as shown: grasps, their checks and order, this sample's metrics."""
+    """A finished detection as shown: the pipeline's delivery (best first), its scoring against masks, this sample's metrics.
+
+    ``checks`` colour the grippers: the pipeline's own checks, plus, where the scene has masks,
+    whether each grasp landed on the object the prompt names (scoring only, never ranking).
+    """
 
     settings: DetectSettings
-    detection: Detection
-    checks: ranking.GraspChecks
-    order: np.ndarray
-    support: np.ndarray
-    metrics: dict[str, float] = field(default_factory=dict)
+    delivery: Delivery
+    checks: grasp_labels.GraspChecks
+    metrics: dict[str, Any] = field(default_factory=dict)
+    raw_metrics: dict[str, Any] = field(default_factory=dict)
     target: int | None = None
     target_similarity: float | None = None
     negative_nearest: list[tuple[str, float]] = field(default_factory=list)
-    compare: Detection | None = None  # without NPG, same seed, when "compare" is on
+    compare: Detection | None = None  # the other guidance setting, same seed, when "compare" is on
+
+    @property
+    def detection(self) -> Detection:
+        """The delivered grasps as a :class:`Detection` (best first)."""
+        d = self.delivery
+        return Detection(d.poses, d.widths, d.vectors, d.timings["encode"], d.timings["sample"], d.timings["total"], d.raw.negative)
+
+    @property
+    def order(self) -> np.ndarray:
+        return np.arange(len(self.delivery.widths))  # the pipeline delivers best first
+
+    @property
+    def support(self) -> np.ndarray:
+        return self.delivery.verdicts.support
 
     def ranked(self) -> list[dict[str, Any]]:
-        """The grasps best first, JSON-ready: rank, pose, width, label, support."""
-        det = self.detection
-        return [
-            {
-                "rank": r + 1,
-                "index": int(i),
-                "pose": det.poses[i].tolist(),
-                "width": float(det.widths[i]),
-                "vector": det.vectors[i].tolist(),
-                "check": self.checks.label(int(i)),
-                "support": int(self.support[i]),
-            }
-            for r, i in enumerate(self.order)
-        ]
+        """The grasps best first, JSON-ready: rank, pose, width, the pipeline's checks, and the scoring label."""
+        return [{**g, "index": g["rank"] - 1, "check": self.checks.label(g["rank"] - 1)} for g in self.delivery.grasps()]
 
 
 @dataclass
@@ -135,12 +136,15 @@ class ViewerSession:
         review_store: ReviewStore | None = None,
         robot: Robot | None = None,
         T_base_camera: np.ndarray | None = None,
+        pipeline: Pipeline | None = None,
     ) -> None:
         self.target = target
         self.gui = target.gui
         self.scene_api = target.scene
         self.source = source
         self.detector = detector
+        # one pipeline for every tab of a server (its scene-encoding cache is shared); a session alone makes its own
+        self.pipeline = pipeline if pipeline is not None else (Pipeline(detector) if detector is not None else None)
         self.detector_error = detector_error
         self.compute_lock = compute_lock or threading.Lock()
         self.scene: ViewScene | None = None
@@ -189,13 +193,15 @@ class ViewerSession:
             self.detect_button = gui.add_button("Detect", color="green", icon=viser.Icon.PLAYER_PLAY)
             self.cancel_button = gui.add_button("Cancel", disabled=True)
             self.progress = gui.add_progress_bar(0.0, visible=False)
-            self.n_slider = gui.add_slider("Grasps", min=1, max=256, step=1, initial_value=64)
-            self.sampler = gui.add_dropdown("Sampler", ["ddim", "ddpm"], initial_value="ddim")
-            self.steps = gui.add_slider("DDIM steps", min=1, max=200, step=1, initial_value=20)
+            self.n_slider = gui.add_slider("Grasps", min=1, max=256, step=1, initial_value=DEFAULT_N)
+            self.sampler = gui.add_dropdown("Sampler", ["ddim", "ddpm"], initial_value=DEFAULT_SAMPLER)
+            self.steps = gui.add_slider("DDIM steps", min=1, max=200, step=1, initial_value=DEFAULT_STEPS)
             self.seed = gui.add_number("Seed", initial_value=0, min=0, max=2**31 - 1, step=1)
             self.npg = gui.add_checkbox("Negative guidance", initial_value=self.detector.default_npg if self.detector else True,
                                         hint="the checkpoint's default is what measured better on held-out data")
-            self.w = gui.add_slider("w", min=0.0, max=3.0, step=0.05, initial_value=0.2)
+            self.w = gui.add_slider("w", min=0.0, max=3.0, step=0.05, initial_value=DEFAULT_W)
+            self.raw = gui.add_checkbox("Raw samples", initial_value=False,
+                                        hint="the diffusion samples as drawn: no checks, repair or ranking (research comparisons)")
             self.compare = gui.add_checkbox("Compare with / without NPG", initial_value=False)
             self.negatives = gui.add_text("Avoid (comma-separated)", initial_value="", hint="named negative prompts")
             self.negative_mode = gui.add_dropdown("Negative", ["learned", "user", "both"], initial_value="learned")
@@ -219,7 +225,7 @@ class ViewerSession:
         self.detect_button.on_click(lambda _: self.detect())
         self.cancel_button.on_click(lambda _: self.cancel())
         self.sampler.on_update(lambda _: self._on_sampler())
-        for handle in (self.npg, self.w, self.compare):
+        for handle in (self.npg, self.w, self.compare, self.raw):
             handle.on_update(lambda _: self._resample())
         self.export_json.on_click(lambda _: self.export("json"))
         self.export_npz.on_click(lambda _: self.export("npz"))
@@ -407,12 +413,13 @@ class ViewerSession:
             prompt=self.prompt.value.strip(),
             n=int(self.n_slider.value),
             sampler=self.sampler.value,
-            steps=int(self.steps.value),
+            steps=None if self.sampler.value == "ddpm" else int(self.steps.value),
             seed=int(self.seed.value),
+            raw=bool(self.raw.value),
             npg=bool(self.npg.value),
             w=float(self.w.value),
             compare=bool(self.compare.value),
-            negatives=negatives if self.negative_mode.value != "learned" else (),
+            negatives=negatives if self.negative_mode.value != "learned" and self.npg.value else (),
             negative_mode=self.negative_mode.value,
         )
 
@@ -430,10 +437,7 @@ class ViewerSession:
             self.readout.content = "**Type a prompt** (for example one of the scene prompts)."
             return False
         try:
-            npg = settings.npg
-            self.detector.check_request(settings.prompt, settings.n, settings.sampler, None if settings.sampler == "ddpm" else settings.steps)
-            if settings.negative_mode != "learned" and not settings.negatives and npg:
-                raise LGrasp6DError(f"negative mode {settings.negative_mode!r} needs at least one prompt in 'Avoid'")
+            self.pipeline.validate(settings.request())
         except LGrasp6DError as exc:
             self.readout.content = f"**Cannot detect:** {exc}"
             return False
@@ -474,31 +478,20 @@ class ViewerSession:
             with self.compute_lock:
                 if not self._current(job):
                     return
-                every = max(1, (self.detector.schedule.T if s.sampler == "ddpm" else s.steps) // 10)
+                total = self.detector.check_request(s.prompt, s.n, s.sampler, s.steps)
+                every = max(1, total // 10)
 
                 def on_step(p: Progress) -> None:
                     if self._current(job):
                         self.progress.value = 100.0 * p.done / max(p.total, 1)
                         self._put_grasps("/world/grasps/detected", p.poses, p.widths, glyphs.colours(["denoising"] * len(p.widths)), clickable=False)
 
-                kwargs = dict(
-                    n=s.n,
-                    sampler=s.sampler,
-                    steps=None if s.sampler == "ddpm" else s.steps,
-                    w=s.w,
-                    negatives=s.negatives,
-                    negative_mode=s.negative_mode if s.npg else "learned",
-                    seed=s.seed,
-                    cancel=job.cancel,
-                )
-                if not s.npg:
-                    kwargs["negatives"] = ()
-                detection = self.detector.detect(job.scene.points, s.prompt, npg=s.npg, callback=on_step, every=every, **kwargs)
+                delivery = self.pipeline.run(job.scene.points, s.request(), callback=on_step, every=every, cancel=job.cancel)
                 compare = None
                 if s.compare:
-                    other = dict(kwargs, negatives=(), negative_mode="learned")
-                    compare = self.detector.detect(job.scene.points, s.prompt, npg=not s.npg, **other)
-                result = self._evaluate(job.scene, s, detection, compare)
+                    other = replace(s.request(), npg=not delivery.npg, negatives=(), negative_mode=None)
+                    compare = self.pipeline.run(job.scene.points, other, cancel=job.cancel)
+                result = self._evaluate(job.scene, s, delivery, compare)
             with self._state_lock:
                 if self._job is not job or job.cancel.is_set():
                     return
@@ -535,26 +528,23 @@ class ViewerSession:
         sims = emb @ (negative / (np.linalg.norm(negative) + 1e-12))
         return sorted(zip(scene.prompts, map(float, sims)), key=lambda kv: -kv[1])
 
-    def _evaluate(self, scene: ViewScene, s: DetectSettings, det: Detection, compare: Detection | None) -> Result:
+    def _evaluate(self, scene: ViewScene, s: DetectSettings, out: Delivery, compare: Delivery | None) -> Result:
+        """Score the delivery (and its raw sample) against the scene's masks and labels, where it has them."""
         points = scene.points[:, :3]
-        collides = gripper_collides(points, det.poses, det.widths)
         target, similarity = self._match_target(scene, s.prompt)
         on_target = on_other = None
         if target is not None and target in scene.masks:
-            on_target, on_other = grasp_landing(points, scene.masks, target, det.poses, det.widths)
-        checks = ranking.GraspChecks(collides, on_target, on_other)
-        order, support = ranking.rank(det.vectors, checks)
-        metrics = detection_metrics(
-            points,
-            det.poses,
-            det.widths,
-            det.vectors,
-            gt=scene.grasps.get(target) if target is not None else None,
-            masks=scene.masks,
-            target=target,
-            n_objects=len(scene.prompts) or None,
-        )
-        return Result(s, det, checks, order, support, metrics, target, similarity, self._negative_nearest(scene, det.negative), compare)
+            on_target, on_other = grasp_landing(points, scene.masks, target, out.poses, out.widths)
+        checks = grasp_labels.GraspChecks(out.verdicts.collides, on_target, on_other, out.verdicts.held >= MIN_HELD_POINTS)
+        kw = dict(gt=scene.grasps.get(target) if target is not None else None, masks=scene.masks, target=target,
+                  n_objects=len(scene.prompts) or None)
+        metrics = detection_metrics(points, out.poses, out.widths, out.vectors, **kw)
+        raw = out.raw_sample
+        raw_metrics = metrics if s.raw else detection_metrics(points, raw.poses, raw.widths, raw.vectors, **kw)
+        other = None
+        if compare is not None:
+            other = Detection(compare.poses, compare.widths, compare.vectors, 0.0, 0.0, compare.timings["total"])
+        return Result(s, out, checks, metrics, raw_metrics, target, similarity, self._negative_nearest(scene, out.raw.negative), other)
 
     # ---------------------------------------------------------------------------------- drawing
     def _put_grasps(self, name: str, poses: np.ndarray, widths: np.ndarray, colours: np.ndarray, *, clickable: bool) -> None:
@@ -614,36 +604,52 @@ class ViewerSession:
             handle.batched_colors = colours
 
     def _readout(self, r: Result) -> str:
-        s, det = r.settings, r.detection
-        counts = {k: 0 for k in ("target", "other object", "elsewhere", "free", "collision")}
-        for i in range(len(det.widths)):
+        s, out = r.settings, r.delivery
+        counts = {k: 0 for k in ("target", "other object", "elsewhere", "free", "empty", "collision")}
+        for i in range(len(out.widths)):
             counts[r.checks.label(i)] += 1
-        guidance = f"NPG w = {s.w:g}" if s.npg else "no NPG"
-        sampler = "DDPM-200" if s.sampler == "ddpm" else f"DDIM-{s.steps}"
+        guidance = f"NPG w = {s.w:g}" if out.npg else "no NPG"
+        sampler = "DDPM-200" if s.sampler == "ddpm" else f"DDIM-{s.steps or DEFAULT_STEPS}"
+        t = out.timings
+        repaired = sum(bool(x) for x in out.verdicts.repair)
+        if s.raw:
+            kind = f"**{len(out.widths)} raw samples** (no checks, repair or ranking)"
+        else:
+            kind = (f"**{len(out.widths)} grasps delivered** from {len(out.raw.widths)} samples · {out.passed} pass the checks"
+                    + (f" · {repaired} repaired" if repaired else "") + f" · ranked by {out.evaluator or 'support'}")
         lines = [
-            f"**{len(det.widths)} grasps** · {sampler} · {guidance} · seed {s.seed}",
-            f"encode {det.encode_s * 1000:.0f} ms · sample {det.sample_s * 1000:.0f} ms · total {det.total_s * 1000:.0f} ms",
+            kind,
+            f"{sampler} · {guidance} · seed {s.seed}",
+            f"encode {t['encode'] * 1000:.0f} ms · sample {t['sample'] * 1000:.0f} ms · checks {t['check'] * 1000:.0f} ms"
+            f" · repair {t['repair'] * 1000:.0f} ms · score {t['score'] * 1000:.0f} ms · total {t['total'] * 1000:.0f} ms",
             " · ".join(f"{k}: {v}" for k, v in counts.items() if v),
         ]
         if r.target is not None:
             how = "" if r.target_similarity in (None, 1.0) else f" (prompt similarity {r.target_similarity:.2f})"
             lines.append(f"scored against object {r.target}{how}")
-        names = {"cr": "CR", "emd": "EMD", "cfr": "CFR", "target_rate": "target", "confusion_rate": "confusion"}
-        lines.append(" · ".join(f"{names[k]} {r.metrics[k]:.3f}" for k in names if k in r.metrics))
+        names = {"success_rate": "success", "cr_twin": "CR (twin)", "cfr": "CFR", "target_rate": "target", "confusion_rate": "confusion"}
+        for label, m in (("delivered", r.metrics), ("raw", r.raw_metrics)):
+            if s.raw and label == "delivered":
+                continue
+            shown = " · ".join(f"{names[k]} {m[k]:.2f}" for k in names if k in m)
+            if shown:
+                lines.append(f"{label}: {shown}")
         if r.negative_nearest:
             prompt, sim = r.negative_nearest[0]
             lines.append(f"t̃ is nearest to “{prompt}” (cosine {sim:.2f})")
         if r.compare is not None:
-            lines.append(f"purple: the same seed {'without' if s.npg else 'with'} NPG")
+            lines.append(f"purple: the same seed {'without' if out.npg else 'with'} NPG")
         return "  \n".join(lines)
 
     def _list(self, r: Result) -> str:
-        det = r.detection
-        rows = ["| # | check | width mm | support | centre (m) |", "|---|---|---|---|---|"]
-        for rank, i in enumerate(r.order[:TOP_LISTED]):
-            centre = det.poses[i, :3, 3] + det.poses[i, :3, 2] * 0.155
+        out = r.delivery
+        v = out.verdicts
+        rows = ["| # | check | score | width mm | held | centre (m) |", "|---|---|---|---|---|---|"]
+        for i in range(min(TOP_LISTED, len(out.widths))):
+            centre = out.poses[i, :3, 3] + out.poses[i, :3, 2] * 0.155
+            note = f" ({v.repair[i]})" if v.repair[i] else ""
             rows.append(
-                f"| {rank + 1} | {r.checks.label(int(i))} | {det.widths[i] * 1000:.0f} | {r.support[i]} | "
+                f"| {i + 1} | {r.checks.label(i)}{note} | {v.score[i]:.2f} | {out.widths[i] * 1000:.0f} | {v.held[i]} | "
                 f"{centre[0]:+.3f} {centre[1]:+.3f} {centre[2]:+.3f} |"
             )
         return "**Best first**\n\n" + "\n".join(rows)
@@ -658,9 +664,10 @@ class ViewerSession:
         pose = det.poses[index]
         rank = int(np.nonzero(r.order == index)[0][0]) + 1
         rows = "  \n".join("`" + "  ".join(f"{v:+.3f}" for v in row) + "`" for row in pose)
+        v = r.delivery.verdicts
         text = (
-            f"**Grasp {index}** (rank {rank}) · {r.checks.label(index)} · width {det.widths[index] * 1000:.1f} mm · "
-            f"support {r.support[index]}  \n{rows}"
+            f"**Grasp {index}** (rank {rank}) · {r.checks.label(index)} · {v.reason(index)} · width {det.widths[index] * 1000:.1f} mm · "
+            f"score {v.score[index]:.2f} · support {v.support[index]}  \n{rows}"
         )
         self.grasp_info.content = text
         if self.reach is not None:
@@ -679,6 +686,8 @@ class ViewerSession:
             payload = {
                 "scene": self.scene.id if self.scene else None,
                 "settings": asdict(r.settings),
+                "evaluator": r.delivery.evaluator,
+                "raw_metrics": r.raw_metrics,
                 "frame": "camera (x right, y down, z forward), metres",
                 "metrics": r.metrics,
                 "grasps": r.ranked(),
@@ -693,6 +702,8 @@ class ViewerSession:
                 widths=det.widths[order],
                 vectors=det.vectors[order],
                 support=r.support[order],
+                score=r.delivery.verdicts.score[order],
+                passed=r.delivery.verdicts.passed[order],
                 checks=np.array([r.checks.label(int(i)) for i in order]),
             )
             return f"{stem}.npz", buf.getvalue()

@@ -10,7 +10,9 @@ SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 def test_every_table_the_card_needs_is_configured():
     labels = {(r.table, r.label) for r in runs()}
-    assert {t for t, _ in labels} == {"main", "steps", "w", "fine"}
+    assert {t for t, _ in labels} == {"main", "delivery", "steps", "w", "fine"}
+    delivery = [r for r in runs() if r.table == "delivery"]
+    assert {(r.oversample, r.repair, r.evaluator) for r in delivery} >= {(1, False, False), (1, True, False), (4, True, True)}
     assert {r.w for r in runs() if r.table == "w"} == {0.1, 0.2, 0.5, 1.0, 2.0}
     assert [(r.sampler, r.steps) for r in runs() if r.table == "steps"] == [("ddim", 10), ("ddim", 20), ("ddim", 50), ("ddim", 100), ("ddpm", None)]
     fine = [r for r in runs() if r.table == "fine"]
@@ -19,8 +21,11 @@ def test_every_table_the_card_needs_is_configured():
 
 def test_markdown_marks_missing_metrics():
     run = runs()[0]
-    text = markdown([(run, {"cr": 0.5, "emd": 0.4, "cfr": None, "it_s": 0.3, "target_rate": 0.7, "confusion_rate": 0.1, "pairs": 3})])
-    assert "| LGrasp6D, NPG w = 0.2 (DDIM-20) | 0.5000 | 0.4000 | — | 0.3000 | 0.7000 | 0.1000 | 3 |" in text
+    values = {"cr": 0.5, "emd": 0.4, "cfr": None, "it_s": 0.3, "target_rate": 0.7, "confusion_rate": 0.1}
+    raw = {**values, "success_rate": 0.25}
+    text = markdown([(run, {**values, "success_rate": 0.6, "pairs": 3, "raw": raw})])
+    assert "| LGrasp6D, NPG w = 0.2 (DDIM-20) | delivered | 0.6000 | 0.5000 | — | 0.4000 | — | — | 0.7000 | 0.1000 | 0.3000 | 3 |" in text
+    assert "| LGrasp6D, NPG w = 0.2 (DDIM-20) | raw | 0.2500 | 0.5000 |" in text
 
 
 def test_cli_writes_markdown_and_json(tmp_path, capsys):

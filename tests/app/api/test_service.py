@@ -60,6 +60,12 @@ def test_health_scenes_and_points(client):
     assert client.get("/openapi.json").json()["info"]["title"] == "LGrasp6D Studio API"
 
 
+def body_k(client) -> int:
+    from model.defaults import DEFAULT_OVERSAMPLE
+
+    return DEFAULT_OVERSAMPLE
+
+
 def test_detect_a_scene_ranked_with_flags_and_base_poses(client):
     prompt = client.get(f"/scenes/{SCENE}").json()["prompts"][0]
     r = client.post("/detect", json={"scene_id": SCENE, "prompt": prompt, "n": 12, "steps": 5, "seed": 3})
@@ -69,7 +75,14 @@ def test_detect_a_scene_ranked_with_flags_and_base_poses(client):
     g = body["grasps"][0]
     assert np.array(g["pose"]).shape == (4, 4) and g["target"] is not None
     assert np.allclose(np.array(g["pose_base"]), DEFAULT_T_BASE_CAMERA @ np.array(g["pose"]))
-    assert set(body["timings"]) == {"queue_ms", "encode_ms", "sample_ms", "total_ms"}
+    assert set(body["timings"]) == {"queue_ms", "encode_ms", "sample_ms", "check_ms", "repair_ms", "score_ms", "total_ms"}
+    assert body["candidates"] == 12 * body_k(client) and not body["raw"]
+    flags = [g["passed"] for g in body["grasps"]]
+    assert flags == sorted(flags, reverse=True), "grasps that pass the checks come first"
+    assert all(g["passed"] == (not g["collision"] and g["held_points"] > 0) for g in body["grasps"])
+    assert all(g["reason"].startswith("ok") == g["passed"] for g in body["grasps"])
+    raw = client.post("/detect", json={"scene_id": SCENE, "prompt": prompt, "n": 12, "steps": 5, "seed": 3, "raw": True}).json()
+    assert raw["raw"] and raw["candidates"] == 12 and all(g["repair"] is None for g in raw["grasps"])
     again = client.post("/detect", json={"scene_id": SCENE, "prompt": prompt, "n": 12, "steps": 5, "seed": 3}).json()
     assert again["grasps"] == body["grasps"], "same request and seed, same grasps"
     explicit = {"scene_id": SCENE, "prompt": prompt, "n": 12, "steps": 5, "seed": 3}
