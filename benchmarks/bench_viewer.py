@@ -2,10 +2,12 @@
 
 Run: ``python benchmarks/bench_viewer.py [--checkpoint CKPT] [--repeats N]``. Uses the shipped
 checkpoint when present (else random weights of the same shape) and a demo scene from
-``scenes/``. The baseline, measured in the same run, is the bare ``Detector.detect`` call the
-viewer wraps (DDIM-20, 64 grasps, with and without NPG), run on the viewer's worker thread; the viewer adds live denoising
-updates every 2 steps, the collision and landing checks, ranking, this sample's metrics and the
-scene update. The budget (DESIGN.md) is 0.5 s from prompt to grippers on screen.
+``scenes/``. The baseline, measured in the same run, is the bare ``Detector.detect`` of 64 grasps
+(DDIM-20, with and without NPG) on the viewer's worker thread, what the viewer showed before the
+detection pipeline. The viewer now runs the pipeline (K x 64 candidates, checks, repair,
+ranking), live denoising updates, this sample's raw and delivered metrics and the scene update.
+Each repeat uses a new seed, so the scene is encoded afresh (a further prompt with the same seed
+reuses the encoding; ``bench_pipeline.py`` measures that). Budget (DESIGN.md): 0.5 s.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import viser  # noqa: E402
 from app.scene_sources import open_source  # noqa: E402
 from app.viewer.session import _WORKER, DetectSettings, ViewerSession  # noqa: E402
 from model.checkpoint import save_checkpoint  # noqa: E402
+from model.defaults import DEFAULT_OVERSAMPLE  # noqa: E402
 from model.detector import Detector  # noqa: E402
 from model.network import LGrasp6DNet  # noqa: E402
 
@@ -57,7 +60,7 @@ def main() -> int:
     try:
         session = ViewerSession(server, open_source(ROOT / "scenes"), detector)
         prompt = session.scene.prompts[0]
-        settings = DetectSettings(prompt=prompt, n=64, steps=20)
+        settings = DetectSettings(prompt=prompt)
         points = session.scene.points
         _WORKER.submit(detector.detect, points, prompt, steps=20).result()  # warm-up (text cache, allocator)
         session.detect(settings)
@@ -71,7 +74,7 @@ def main() -> int:
                 _WORKER.submit(detector.detect, points, prompt, n=64, steps=20, seed=i, npg=npg).result()
                 bare.append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
-                session.detect(DetectSettings(prompt=prompt, n=64, steps=20, seed=i, npg=npg))
+                session.detect(DetectSettings(prompt=prompt, seed=100 + i, npg=npg))
                 session.wait()
                 viewer.append(time.perf_counter() - t0)
             times[npg] = statistics.median(bare), statistics.median(viewer)
@@ -84,7 +87,7 @@ def main() -> int:
     for npg, (b, v) in times.items():
         label = "NPG" if npg else "no NPG"
         print(f"| baseline: Detector.detect (DDIM-20, {label}, 64 grasps) | {b:.3f} | 1.00 | |")
-        print(f"| viewer, {label}: prompt -> final checked, ranked grippers | {v:.3f} | {v / b:.2f} | "
+        print(f"| viewer, {label}: prompt -> delivered grippers (K = {DEFAULT_OVERSAMPLE}) | {v:.3f} | {v / b:.2f} | "
               f"{BUDGET_S} s {'met' if v <= BUDGET_S else 'MISSED'} |")
     return 0
 

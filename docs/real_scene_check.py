@@ -2,8 +2,10 @@
 
 Run: ``python docs/real_scene_check.py [--checkpoint CKPT] [--samples ../shared/fixtures/grasp-anything-6d]``.
 The real samples carry no masks or grasps for these clouds, so only the collision-free rate (CFR)
-and the share of grasps whose closing volume holds any scene point ("touching") can be measured;
-a few are rendered to ``docs/figures/real-*.png`` with ``lgrasp6d render``.
+and the share of grasps whose closing volume holds any scene point ("touching") can be measured,
+for the raw samples and for the grasps the detection pipeline delivers (checkpoint's default
+guidance, DDIM-20, 64 grasps); a few are rendered to ``docs/figures/real-*.png`` with
+``lgrasp6d render`` (delivered grasps).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ sys.path.insert(0, str(ROOT))
 from model.detector import Detector  # noqa: E402
 from model.ga6d_io import Dataset  # noqa: E402
 from model.gripper import gripper_collides, points_in_closing_volume  # noqa: E402
+from model.pipeline import DetectRequest, Pipeline  # noqa: E402
 
 
 def main() -> int:
@@ -33,19 +36,19 @@ def main() -> int:
     prompts = {k: v for k, v in json.loads((ROOT / "docs" / "real_prompts.json").read_text()).items() if not k.startswith("_")}
     ds = Dataset(args.samples)
     ids = [s for s in ds.scene_ids() if ds.files(s).pc]
-    det = Detector.from_checkpoint(args.checkpoint, device="cpu")
+    pipe = Pipeline(Detector.from_checkpoint(args.checkpoint, device="cpu"))
     rows = []
     for prefix, prompt in prompts.items():
         sid = next(s for s in ids if s.startswith(prefix))
         points = ds.load_points(sid)
         row = [sid, prompt]
-        for npg in (False, True):  # without | with negative guidance (w = 0.2)
-            d = det.detect(points, prompt, n=64, steps=20, seed=0, npg=npg)
+        out = pipe.run(points, DetectRequest(prompt, seed=0))
+        for d in (out.raw_sample, out):  # raw samples | delivered grasps
             free = ~gripper_collides(points[:, :3], d.poses, d.widths)
             touching = points_in_closing_volume(points[:, :3], d.poses, d.widths).any(1)
             row += [float(free.mean()), float(touching.mean()), float((free & touching).mean())]
         rows.append(row)
-    print("| scene | prompt | CFR | touching | free and touching | CFR (NPG) | touching (NPG) | free and touching (NPG) |")
+    print("| scene | prompt | raw CFR | raw touching | raw free and touching | delivered CFR | delivered touching | delivered free and touching |")
     print("|---|---|---|---|---|---|---|---|")
     for sid, prompt, *values in rows:
         print(f"| {sid[:8]} | {prompt} | " + " | ".join(f"{v:.2f}" for v in values) + " |")

@@ -78,7 +78,7 @@ def train(train_data: EvaluatorData, val_data: EvaluatorData | None = None, *, e
             nn.utils.clip_grad_norm_(net.parameters(), 1.0)
             opt.step()
             sched.step()
-            total, count = total + float(loss), count + 1
+            total, count = total + loss.item(), count + 1
             bar.update()
         run.losses.append(total / max(count, 1))
         bar.set_postfix(loss=f"{run.losses[-1]:.3f}")

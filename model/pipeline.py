@@ -60,17 +60,18 @@ class Move:
 
 
 # Tried in this order; the first that frees a grasp and keeps points between its fingers wins.
-# Chosen by measurement on the validation folder (MODEL_CARD.md, "Delivered grasps").
+# Chosen on the validation folder (seed 3, scenes 700-739; 1,287 colliding raw samples of the
+# shipped checkpoint): the greedy cover of 99 back-off / open / turn combinations. One move alone
+# frees at most 61 % of the colliders; these eight together free 98 % (MODEL_CARD.md).
 REPAIR_MOVES: tuple[Move, ...] = (
-    Move("open 2 cm", wider=0.02),
-    Move("back 1 cm", back=0.01),
-    Move("back 1 cm, open 2 cm", back=0.01, wider=0.02),
-    Move("open 4 cm", wider=0.04),
-    Move("back 2 cm", back=0.02),
-    Move("back 2 cm, open 4 cm", back=0.02, wider=0.04),
-    Move("turn +15°", turn=np.radians(15)),
-    Move("turn -15°", turn=np.radians(-15)),
-    Move("back 3 cm, open 6 cm", back=0.03, wider=0.06),
+    Move("back 1 cm, open 6 cm", back=0.01, wider=0.06),
+    Move("back 3 cm, open 6 cm, turn +30°", back=0.03, wider=0.06, turn=np.radians(30)),
+    Move("back 1 cm, open 6 cm, turn -30°", back=0.01, wider=0.06, turn=np.radians(-30)),
+    Move("back 5 cm, open 6 cm, turn +15°", back=0.05, wider=0.06, turn=np.radians(15)),
+    Move("open 2 cm, turn -15°", wider=0.02, turn=np.radians(-15)),
+    Move("open 4 cm, turn +30°", wider=0.04, turn=np.radians(30)),
+    Move("back 2 cm, turn -30°", back=0.02, turn=np.radians(-30)),
+    Move("back 5 cm, open 2 cm, turn +30°", back=0.05, wider=0.02, turn=np.radians(30)),
 )
 
 
