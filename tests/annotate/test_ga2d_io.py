@@ -1,3 +1,4 @@
+import os
 import pickle
 
 import numpy as np
@@ -5,7 +6,7 @@ import pytest
 import torch
 
 from annotate import ga2d_io
-from model.errors import DatasetError, LGrasp6DError
+from model.errors import DatasetError, LGrasp6DError, UnsafePickleError
 
 
 def _write(root):
@@ -39,19 +40,30 @@ def test_rect_bytes_are_deterministic(tmp_path):
 
 
 class _Evil:
+    """Unpickling this runs ``touch marker``: the marker file is the observable sign that code ran."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
     def __reduce__(self):
-        return (print, ("pwned",))
+        return (os.system, (f"touch {self.marker}",))
 
 
 def test_unsafe_files_are_refused(tmp_path):
     _write(tmp_path)
-    torch.save({"x": _Evil()}, tmp_path / "grasp_label_positive" / "img-a_1.pt")
-    (tmp_path / "prompt" / "img-a.pkl").write_bytes(pickle.dumps(_Evil()))
+    pt_marker, pkl_marker = tmp_path / "pwned-by-pt", tmp_path / "pwned-by-pkl"
+    torch.save({"x": _Evil(str(pt_marker))}, tmp_path / "grasp_label_positive" / "img-a_1.pt")
+    (tmp_path / "prompt" / "img-a.pkl").write_bytes(pickle.dumps(_Evil(str(pkl_marker))))
     ds = ga2d_io.GA2DDataset(tmp_path)
-    with pytest.raises(DatasetError):
+    with pytest.raises(DatasetError) as pt_error:
         ds.load_rects("img-a", 1)
-    with pytest.raises(DatasetError):
+    with pytest.raises(DatasetError) as pkl_error:
         ds.load_prompts("img-a")
+    assert not pt_marker.exists(), "reading the .pt ran its payload (unsafe torch.load)"
+    assert not pkl_marker.exists(), "reading the .pkl ran its payload (unsafe pickle.load)"
+    # refused for being unsafe, not merely for holding the wrong kind of value afterwards
+    assert pt_error.match(r"img-a_1\.pt: not a plain tensor file")
+    assert pkl_error.type is UnsafePickleError and pkl_error.match(r"img-a\.pkl: refused pickle global (posix|os)\.system")
 
 
 def test_grasp_anything_prompt_tuple_is_read(tmp_path):

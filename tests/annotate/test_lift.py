@@ -6,6 +6,7 @@ import pytest
 from annotate.ga2d_io import GA2DDataset
 from annotate.lift import centre_depth, cloud_from_depth, lift_geometry, lift_rects, scene_seed
 from annotate.lift_convention import intrinsics, pose_to_rect
+from model.errors import InputError
 from model.grasp import MAX_WIDTH
 
 
@@ -73,5 +74,5 @@ def test_cloud_is_8192_points_with_masks_and_the_same_for_the_same_scene():
     assert 0 < masks[0].mean() < 0.1
     again, _ = cloud_from_depth(image, depth, {0: mask}, K, scene_seed("a"))
     assert np.array_equal(pts, again)
-    with pytest.raises(Exception, match="no valid"):
+    with pytest.raises(InputError, match=r"the depth map has no valid \(positive, finite\) pixel"):
         cloud_from_depth(image, np.zeros((64, 64)), {}, K, 0)

@@ -27,7 +27,11 @@ def test_info_reads_complete_scenes_without_problems(synth_root, capsys):
 
 
 def test_scene_ids_are_stable(synth_root):
-    assert Dataset(synth_root).scene_ids() == [scene_id(SEED, i) for i in range(N_SCENES)]
+    # written out: ids are part of the on-disk format (file names, review databases, exports) and must not drift
+    assert Dataset(synth_root).scene_ids() == ["synth-7-000000", "synth-7-000001", "synth-7-000002"]
+    assert sorted(p.name for p in (synth_root / "pc").iterdir()) == [
+        "synth-7-000000.npy", "synth-7-000001.npy", "synth-7-000002.npy"]
+    assert scene_id(12, 345) == "synth-12-000345"
 
 
 def test_grasps_are_collision_free_and_on_target(synth_root):
@@ -103,4 +107,4 @@ def test_scenes_of_another_run_in_out_are_kept_and_reported(tmp_path, capsys):
     assert main(["synth", "--out", str(tmp_path), "--scenes", "1", "--seed", "3", "--quiet"]) == 0
     assert "1 scene(s) already in" in capsys.readouterr().err
     assert (tmp_path / "pc" / "my-own-scene.npy").is_file()
-    assert Dataset(tmp_path).scene_ids() == ["my-own-scene", scene_id(3, 0)]
+    assert Dataset(tmp_path).scene_ids() == ["my-own-scene", "synth-3-000000"]

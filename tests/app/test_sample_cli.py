@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +17,6 @@ from model.network import LGrasp6DNet
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"
-
-
 
 
 def scene_id() -> str:
@@ -77,3 +78,26 @@ def test_eval_json(ckpt, capsys):
     assert {"cr", "emd", "cfr", "it_s", "target_rate", "confusion_rate"} <= set(out)
     assert main(argv[:-1]) == 0 and "coverage rate (CR)" in capsys.readouterr().out
     assert "DDIM steps" in _error(capsys, [*argv, "--steps", "0"])
+
+
+def test_same_seed_same_poses_in_two_separate_processes(ckpt, tmp_path):
+    """Two fresh interpreters (own hash seeds, own caches) given ``--seed 11`` write bit-identical grasps."""
+    outs = [tmp_path / "a.npz", tmp_path / "b.npz"]
+    procs = []
+    for out in outs:  # run side by side: the start-up dominates and the two share nothing
+        env = {**os.environ, "LGRASP6D_CACHE_DIR": str(out.with_suffix(".cache"))}
+        env.pop("PYTHONHASHSEED", None)
+        cmd = [sys.executable, "-m", "app.cli", *_sample("--checkpoint", str(ckpt), "--seed", "11", "--out", str(out))]
+        procs.append(subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    for proc in procs:
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err[-2000:]
+    with np.load(outs[0]) as a, np.load(outs[1]) as b:
+        assert a["poses"].shape == (5, 4, 4)
+        np.testing.assert_array_equal(a["poses"], b["poses"])
+        np.testing.assert_array_equal(a["widths"], b["widths"])
+        first = a["poses"].copy()
+    other = tmp_path / "c.npz"
+    assert main([*_sample("--checkpoint", str(ckpt), "--seed", "12", "--out", str(other))]) == 0
+    with np.load(other) as c:
+        assert not np.allclose(c["poses"], first), "another seed gives other grasps (the comparison is not vacuous)"

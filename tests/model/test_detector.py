@@ -175,7 +175,7 @@ def test_a_centred_checkpoint_returns_poses_around_the_scene(tmp_path):
     assert np.abs(np.median(centres[:, 0]) - 3.0) < 1.0, "positions are relative to the scene, wherever it is"
     bad = dict(cfg, representation="polar")
     save_checkpoint(tmp_path / "b.pt", LGrasp6DNet(384).state_dict(), bad, "minilm")
-    with pytest.raises(Exception, match="representation"):
+    with pytest.raises(CheckpointError, match=r"b\.pt: unknown grasp representation 'polar'"):
         Detector.from_checkpoint(tmp_path / "b.pt")
     assert centred_to_poses is not None
 

@@ -126,9 +126,10 @@ def test_ddim_with_exact_eps_recovers_the_data(steps, tol):
 
 
 def test_ddim_step_equals_diffusers():
-    diffusers = pytest.importorskip("diffusers")
+    from diffusers import DDIMScheduler  # the reference implementation; part of the test extra, so it never skips
+
     s = Schedule.linear(convention="paper")
-    ref = diffusers.DDIMScheduler(
+    ref = DDIMScheduler(
         num_train_timesteps=200, trained_betas=s.betas[1:].numpy(), set_alpha_to_one=True, clip_sample=False
     )
     ref.set_timesteps(20)  # diffusers step tau is our t = tau + 1; its prev is tau - 10

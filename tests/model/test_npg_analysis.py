@@ -14,7 +14,6 @@ from app.commands.analyze_npg import PANEL_PX, draw_figure, figure_size_px
 from model.detector import Detector
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
-from model.metrics import confusion_rate, target_rate
 from model.npg_analysis import SETTINGS, embed_tsne, format_counts, landing_counts, sample_npg_sets
 
 REPO = Path(__file__).resolve().parents[2]
@@ -23,6 +22,28 @@ SCENE = "synth-0-000001"  # three prompted objects with masks
 N = 20
 
 
+def _count_landings_by_hand(points, masks, target, poses, widths):
+    """The landing counts from the gripper's closing box alone, one grasp at a time (no model.gripper/metrics code).
+
+    The box between the fingers in the grasp frame: |x| < 0.071 * width / 0.140, |y| < 0.01, 0.1155 < z < 0.196.
+    """
+    xyz = np.asarray(points, float)[:, :3]
+    others = np.zeros(len(xyz), bool)
+    for j, m in masks.items():
+        if j != target:
+            others |= np.asarray(m, bool)
+    counts = {"target": 0, "other": 0, "none": 0}
+    for pose, width in zip(poses, widths):
+        local = (xyz - pose[:3, 3]) @ pose[:3, :3]  # R^T (p - t)
+        held = ((np.abs(local[:, 0]) < 0.071 * width / 0.140) & (np.abs(local[:, 1]) < 0.01)
+                & (local[:, 2] > 0.1155) & (local[:, 2] < 0.196))
+        if held[np.asarray(masks[target], bool)].any():
+            counts["target"] += 1
+        elif held[others].any():
+            counts["other"] += 1
+        else:
+            counts["none"] += 1
+    return counts
 
 
 @pytest.fixture(scope="module")
@@ -32,22 +53,45 @@ def analysis(ckpt, tmp_path_factory):
     return scene, sample_npg_sets(det, scene.points, scene.prompts, scene.masks, scene=SCENE, n=N, steps=2, seed=3)
 
 
-def test_counts_are_consistent_with_the_metrics(analysis):
+def test_counts_match_an_independent_count_of_the_sampled_grasps(analysis):
     scene, result = analysis
-    stacked_masks = np.stack([scene.masks[i] for i in sorted(scene.masks)])
     assert [o.prompt for o in result.objects] == scene.prompts
     for o in result.objects:
         for name in SETTINGS:
             c = o.counts[name]
             assert c["target"] + c["other"] + c["none"] == N and min(c.values()) >= 0
             assert o.vectors[name].shape == (N, 7)
-            poses, widths = o.poses[name], o.widths[name]
-            assert c == landing_counts(scene.points, scene.masks, o.index, poses, widths)
-            assert c["target"] == round(target_rate(scene.points, scene.masks[o.index], poses, widths) * N)
-            assert c["other"] == round(confusion_rate(scene.points, stacked_masks, o.index, poses, widths) * N)
+            assert c == _count_landings_by_hand(scene.points, scene.masks, o.index, o.poses[name], o.widths[name]), (o.prompt, name)
         assert not np.allclose(o.vectors["with NPG"], o.vectors["without NPG"])  # the guidance changed something
     table = format_counts(result)
     assert all(o.prompt[:30] in table for o in result.objects)
+
+
+def _pose(x=0.0, z=0.0, flip=False):
+    """A grasp frame at (x, 0, z); ``flip``: turned 180 degrees about x (approach along -z)."""
+    T = np.eye(4)
+    if flip:
+        T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[0, 3], T[2, 3] = x, z
+    return T
+
+
+def test_landing_counts_on_hand_placed_grasps():
+    # object 0: p0; object 1: p1 (next to p0) and p2; p3 belongs to no object
+    points = np.array([[0.0, 0.0, 0.15], [0.05, 0.0, 0.15], [1.0, 0.0, 0.15], [2.0, 0.0, 0.15]])
+    masks = {0: np.array([True, False, False, False]), 1: np.array([False, True, True, False])}
+    poses = np.stack([
+        _pose(0.0),                    # holds p0 and p1
+        _pose(1.0),                    # holds p2
+        _pose(2.0),                    # holds p3 (no object)
+        _pose(0.05),                   # 0.04 wide: half span 0.0203 holds p1, not p0 0.05 away
+        _pose(3.0),                    # holds nothing
+        _pose(0.0, z=0.30, flip=True),  # from above: p0 and p1 at local z 0.15
+        _pose(0.0, z=0.05),            # p0 and p1 at local z 0.10, below the finger box
+    ])
+    widths = np.array([0.14, 0.14, 0.14, 0.04, 0.14, 0.03, 0.14])  # the flipped one is 0.03 wide: p0 only
+    assert landing_counts(points, masks, 0, poses, widths) == {"target": 2, "other": 2, "none": 3}
+    assert landing_counts(points, masks, 1, poses, widths) == {"target": 3, "other": 1, "none": 3}
 
 
 def test_landing_counts_on_ground_truth():
@@ -55,6 +99,9 @@ def test_landing_counts_on_ground_truth():
     g = scene.grasps[0]
     c = landing_counts(scene.points, scene.masks, 0, g.poses, g.widths)
     assert sum(c.values()) == len(g.widths) and c["target"] / len(g.widths) > 0.9  # the labels close on their object
+    assert c == _count_landings_by_hand(scene.points, scene.masks, 0, g.poses, g.widths)
+    c1 = landing_counts(scene.points, scene.masks, 1, g.poses, g.widths)  # object 0's labels, scored against object 1
+    assert c1["other"] / len(g.widths) > 0.9 and c1 == _count_landings_by_hand(scene.points, scene.masks, 1, g.poses, g.widths)
 
 
 def test_joint_embedding_and_two_panel_figure(analysis, tmp_path):

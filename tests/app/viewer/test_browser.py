@@ -26,6 +26,33 @@ def _canvas(img: np.ndarray) -> np.ndarray:
     return img[170:, : int(img.shape[1] * 0.6)].astype(np.int16)
 
 
+def _changed(a: np.ndarray, b: np.ndarray) -> float:
+    """Fraction of the 3D view's pixels that differ between two screenshots."""
+    return float((np.abs(_canvas(a) - _canvas(b)).sum(-1) > 30).mean())
+
+
+def _not_blank(img: np.ndarray) -> bool:
+    canvas = _canvas(img)
+    return canvas.std() > 10 and len(np.unique(canvas.reshape(-1, 3), axis=0)) > 200
+
+
+def _settled(devtools, condition, timeout: float, what: str) -> np.ndarray:
+    """Screenshots until two in a row meet ``condition`` and show the same view (drawing done); the last one.
+
+    Software WebGL takes seconds to draw a cloud: this waits as long as that takes, and no longer.
+    """
+    deadline = time.monotonic() + timeout
+    previous = None
+    while True:
+        shot = devtools.screenshot()
+        if condition(shot) and previous is not None and condition(previous) and _changed(shot, previous) < 0.0005:
+            return shot
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+        previous = shot
+        time.sleep(0.3)
+
+
 def test_chromium_renders_the_scene_and_the_detected_grippers(ckpt, tmp_path, chromium):
     out = Path(os.environ.get("LGRASP6D_SCREENSHOTS", tmp_path))
     out.mkdir(parents=True, exist_ok=True)
@@ -37,18 +64,17 @@ def test_chromium_renders_the_scene_and_the_detected_grippers(ckpt, tmp_path, ch
         devtools.call("Page.navigate", url=viewer.url())
         devtools.wait_until(lambda: any(s.scene is not None for s in list(viewer.sessions.values())), 90, "the viewer to open a scene")
         session = next(iter(viewer.sessions.values()))
-        time.sleep(8)  # software WebGL: let the point cloud reach the screen
-        before = devtools.screenshot()
-        Image.fromarray(before).save(out / "viewer-scene.png")
-        canvas = _canvas(before)
-        assert canvas.std() > 10 and len(np.unique(canvas.reshape(-1, 3), axis=0)) > 200, "the scene view is blank"
+        try:
+            before = _settled(devtools, _not_blank, 90, "the point cloud to be drawn")
+        finally:
+            Image.fromarray(devtools.screenshot()).save(out / "viewer-scene.png")
 
         assert session.detect(DetectSettings(prompt=session.scene.prompts[0], n=64, steps=10))
         assert session.wait(120) is not None
-        time.sleep(8)
-        after = devtools.screenshot()
-        Image.fromarray(after).save(out / "viewer-detected.png")
-        changed = (np.abs(_canvas(after) - _canvas(before)).sum(-1) > 30).mean()
-        assert changed > 0.002, f"only {changed:.4%} of the 3D view changed after the detection"
+        try:
+            _settled(devtools, lambda shot: _changed(shot, before) > 0.002, 60, "the detected grippers to be drawn")
+        finally:
+            after = devtools.screenshot()
+            Image.fromarray(after).save(out / "viewer-detected.png")
     finally:
         viewer.stop()

@@ -92,11 +92,34 @@ def test_compare_draws_both_sets(session):
     assert "/world/grasps/compare" in session._grasp_handles
 
 
-def test_a_new_request_cancels_the_one_in_flight(session):
+@pytest.fixture
+def denoiser_calls(monkeypatch):
+    """The batch size of every call to the denoiser (one per sampler step), and an event set by the first."""
+    from model.network import LGrasp6DNet
+
+    calls: list[int] = []
+    started = threading.Event()
+    real = LGrasp6DNet.predict_noise
+
+    def counting(self, g_t, *args, **kwargs):
+        calls.append(int(g_t.shape[-2]))  # grasps in the batch: tells one job's steps from another's
+        started.set()
+        return real(self, g_t, *args, **kwargs)
+
+    monkeypatch.setattr(LGrasp6DNet, "predict_noise", counting)
+    return calls, started
+
+
+DDPM_STEPS = 200  # the tiny checkpoint's T: a DDPM detection asks for this many denoiser steps
+
+
+def test_a_new_request_cancels_the_one_in_flight(session, denoiser_calls):
+    calls, started = denoiser_calls
     session.prompt.value = ""
     slow = DetectSettings(prompt=session.scene.prompts[0], n=64, sampler="ddpm")
     assert session.detect(slow)
     first_job = session._job
+    assert started.wait(60), "the slow detection never reached the sampler"
     fast = DetectSettings(prompt=session.scene.prompts[1], n=8, steps=5)
     assert session.detect(fast)
     result = session.wait()
@@ -104,14 +127,21 @@ def test_a_new_request_cancels_the_one_in_flight(session):
     first_job.done.result(30)
     assert first_job.done.done()
     assert result.settings == fast
+    slow_batch = calls[0]
+    slow_steps = sum(1 for b in calls if b == slow_batch)
+    assert 1 <= slow_steps < DDPM_STEPS, f"the cancelled detection ran {slow_steps} of {DDPM_STEPS} steps: it was not stopped"
+    assert len(calls) - slow_steps >= 5, "the new request's own 5 steps ran"
 
 
-def test_cancel_stops_without_a_result(session):
+def test_cancel_stops_without_a_result(session, denoiser_calls):
+    calls, started = denoiser_calls
     session.detect(DetectSettings(prompt="grasp the mug", sampler="ddpm", n=64))
     job = session._job
+    assert started.wait(60), "the detection never reached the sampler"
     session.cancel()
     job.done.result(30)
     assert job.done.done() and session.result is None
+    assert 1 <= len(calls) < DDPM_STEPS, f"{len(calls)} of {DDPM_STEPS} steps ran after cancel: sampling was not stopped"
 
 
 def test_typed_prompt_not_in_the_scene_still_detects(session):
