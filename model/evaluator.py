@@ -104,16 +104,36 @@ class EvaluatorNet(nn.Module):
         self.head = nn.Sequential(nn.Linear(4 * d + 32, d), nn.ReLU(), nn.Linear(d, d // 2), nn.ReLU(), nn.Linear(d // 2, 1))
 
     def forward(self, feats: torch.Tensor, valid: torch.Tensor, extras: torch.Tensor, text: torch.Tensor,
-                tokens: torch.Tensor) -> torch.Tensor:
-        """``feats (B, k, 7)``, ``valid (B, k)``, ``extras (B, 3)``, ``text (B, D)``, ``tokens (B, n, D)`` -> logits ``(B,)``."""
+                tokens: torch.Tensor, scene_index: torch.Tensor | None = None) -> torch.Tensor:
+        """``feats (B, k, 7)``, ``valid (B, k)``, ``extras (B, 3)``, ``text (B, D)`` -> logits ``(B,)``.
+
+        ``tokens (S, n, D)``: the scene tokens, one row per scene; ``scene_index (B,)`` says which
+        scene each grasp is in (None: ``S`` is 1 or ``B``). Keys and values are projected once per
+        scene, not once per grasp (the projection is most of the cost).
+        """
         h = self.point_mlp(feats)
         h = h.masked_fill(~valid[..., None], float("-inf")).amax(1)
         h = torch.where(torch.isfinite(h), h, torch.zeros_like(h))  # an empty patch pools to zero
         t = self.text_proj(text)
-        q = self.query(torch.cat([h, t], -1))[:, None]
-        ctx, _ = self.attention(q, tokens, tokens, need_weights=False)
-        x = torch.cat([h, t, ctx[:, 0], h * t, self.extra_proj(extras)], -1)
+        q = self.query(torch.cat([h, t], -1))
+        ctx = self._attend(q, tokens, scene_index)
+        x = torch.cat([h, t, ctx, h * t, self.extra_proj(extras)], -1)
         return self.head(x)[:, 0]
+
+    def _attend(self, q: torch.Tensor, tokens: torch.Tensor, scene_index: torch.Tensor | None) -> torch.Tensor:
+        """``self.attention(q, tokens, tokens)`` with the key/value projections made once per scene."""
+        att = self.attention
+        d, heads = q.shape[-1], att.num_heads
+        bq, bk, bv = att.in_proj_bias.chunk(3)
+        qh = (q @ att.q_proj_weight.T + bq).reshape(-1, heads, 1, d // heads)
+        k = (tokens @ att.k_proj_weight.T + bk).reshape(tokens.shape[0], -1, heads, d // heads).transpose(1, 2)
+        v = (tokens @ att.v_proj_weight.T + bv).reshape(tokens.shape[0], -1, heads, d // heads).transpose(1, 2)
+        if scene_index is not None:
+            k, v = k[scene_index], v[scene_index]
+        elif k.shape[0] == 1:
+            k, v = k.expand(qh.shape[0], -1, -1, -1), v.expand(qh.shape[0], -1, -1, -1)
+        out = torch.nn.functional.scaled_dot_product_attention(qh, k, v)  # (B, heads, 1, d/heads)
+        return att.out_proj(out.reshape(-1, d))
 
 
 class GraspEvaluator:
@@ -133,7 +153,7 @@ class GraspEvaluator:
         feats, valid, extras = patches(points, np.asarray(colours, np.float64), poses, widths)
         device = next(self.net.parameters()).device
         m = len(widths)
-        tokens = context.tokens[:1].to(device, torch.float32).expand(m, -1, -1)
+        tokens = context.tokens[:1].to(device, torch.float32)
         logits = self.net(torch.from_numpy(feats).to(device), torch.from_numpy(valid).to(device),
                           torch.from_numpy(extras).to(device), text.to(device, torch.float32).reshape(1, -1).expand(m, -1), tokens)
         return torch.sigmoid(logits).double().cpu().numpy()

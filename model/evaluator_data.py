@@ -100,7 +100,8 @@ def load(path: str) -> EvaluatorData:
 
 
 def batch(data: EvaluatorData, idx: np.ndarray) -> tuple[torch.Tensor, ...]:
-    """Tensors for rows ``idx``: feats, valid, extras, text, tokens, labels."""
+    """Tensors for rows ``idx``: feats, valid, extras, text, the batch's scene tokens, each row's scene in them, labels."""
+    scenes, scene_index = np.unique(data.scene[idx], return_inverse=True)
     return (torch.from_numpy(data.feats[idx]), torch.from_numpy(data.valid[idx]), torch.from_numpy(data.extras[idx]),
-            torch.from_numpy(data.texts[data.text[idx]]), torch.from_numpy(data.tokens[data.scene[idx]]),
-            torch.from_numpy(data.labels[idx].astype(np.float32)))
+            torch.from_numpy(data.texts[data.text[idx]]), torch.from_numpy(data.tokens[scenes]),
+            torch.from_numpy(scene_index.reshape(-1)), torch.from_numpy(data.labels[idx].astype(np.float32)))

@@ -48,8 +48,8 @@ def predict(net: EvaluatorNet, data: EvaluatorData, batch_size: int = 2048) -> n
     net.eval()
     out = []
     for lo in range(0, len(data), batch_size):
-        f, v, e, t, tok, _ = batch(data, np.arange(lo, min(lo + batch_size, len(data))))
-        out.append(torch.sigmoid(net(f, v, e, t, tok)).numpy())
+        f, v, e, t, tok, si, _ = batch(data, np.arange(lo, min(lo + batch_size, len(data))))
+        out.append(torch.sigmoid(net(f, v, e, t, tok, si)).numpy())
     return np.concatenate(out) if out else np.zeros(0)
 
 
@@ -71,8 +71,8 @@ def train(train_data: EvaluatorData, val_data: EvaluatorData | None = None, *, e
         perm = rng.permutation(len(train_data))
         total, count = 0.0, 0
         for lo in range(0, len(perm) - batch_size + 1, batch_size):
-            f, v, e, t, tok, y = batch(train_data, perm[lo : lo + batch_size])
-            loss = loss_fn(net(f, v, e, t, tok), y)
+            f, v, e, t, tok, si, y = batch(train_data, perm[lo : lo + batch_size])
+            loss = loss_fn(net(f, v, e, t, tok, si), y)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(net.parameters(), 1.0)

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"lgrasp6d train-evaluator: {len(train_data)} training candidates ({train_data.labels.mean():.3f} succeed)"
           + (f", {len(val_data)} validation" if val_data is not None else ""), file=sys.stderr)
     torch_threads = torch.get_num_threads()
-    run_ = train(train_data, val_data, epochs=args.epochs, seed=args.seed)
+    run_ = train(train_data, val_data, epochs=args.epochs, seed=args.seed, progress=True)
     torch.set_num_threads(torch_threads)
     name = args.name or f"patch-pointnet/{Path(args.data).name}/{len(train_data.texts)}-pairs/seed{args.seed}"
     evaluator = GraspEvaluator(run_.net, name, {"validation": run_.validation, "losses": run_.losses,

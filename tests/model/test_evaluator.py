@@ -124,3 +124,14 @@ def test_classification_figures_by_hand():
 @pytest.fixture(scope="module")
 def scene_points():
     return Dataset(SCENES).load_points("synth-0-000000")
+
+
+def test_keys_and_values_made_once_per_scene_match_full_attention():
+    torch.manual_seed(0)
+    net = EvaluatorNet().eval()
+    q, tokens = torch.randn(6, 128), torch.randn(2, 128, 384)
+    index = torch.tensor([0, 1, 1, 0, 1, 1])
+    full, _ = net.attention(q[:, None], tokens[index], tokens[index], need_weights=False)
+    torch.testing.assert_close(net._attend(q, tokens, index), full[:, 0])
+    single, _ = net.attention(q[:, None], tokens[:1].expand(6, -1, -1), tokens[:1].expand(6, -1, -1), need_weights=False)
+    torch.testing.assert_close(net._attend(q, tokens[:1], None), single[:, 0])
