@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 import viser  # noqa: E402
 
 from app.scene_sources import open_source  # noqa: E402
-from app.viewer.session import _WORKER, DetectSettings, ViewerSession  # noqa: E402
+from app.viewer.session import _WORKER, DetectSettings, ViewerSession, on_worker  # noqa: E402
 from model.checkpoint import save_checkpoint  # noqa: E402
 from model.defaults import DEFAULT_OVERSAMPLE  # noqa: E402
 from model.detector import Detector  # noqa: E402
@@ -53,9 +53,8 @@ def main() -> int:
     ap.add_argument("--checkpoint")
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
-    torch.set_num_threads(max(1, torch.get_num_threads()))
     path, what = _checkpoint(args.checkpoint)
-    detector = Detector.from_checkpoint(path, device="cpu")
+    detector = on_worker(Detector.from_checkpoint, path, device="cpu")  # as the viewer does: torch on one thread only
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         session = ViewerSession(server, open_source(ROOT / "scenes"), detector)
@@ -74,7 +73,7 @@ def main() -> int:
                 _WORKER.submit(detector.detect, points, prompt, n=64, steps=20, seed=i, npg=npg).result()
                 bare.append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
-                session.detect(DetectSettings(prompt=prompt, seed=100 + i, npg=npg))
+                session.detect(DetectSettings(prompt=prompt, seed=100 + 10 * npg + i, npg=npg))  # a new seed: the scene is encoded
                 session.wait()
                 viewer.append(time.perf_counter() - t0)
             times[npg] = statistics.median(bare), statistics.median(viewer)

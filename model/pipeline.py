@@ -11,7 +11,8 @@ A :class:`DetectRequest` holds every setting of a detection and its default, wri
    the approach axis, open wider up to the gripper's limit, turn a little about the approach
    axis), re-checked after the move;
 4. **score** without ground truth: the checkpoint's learned grasp evaluator when it carries one
-   (:mod:`model.evaluator`), else the twin-aware support (how many candidates agree);
+   (:mod:`model.evaluator`; it scores the grasps that pass), else the twin-aware support (how
+   many candidates agree);
 5. **deliver** ``n`` grasps, those that pass the checks first, best score first; when fewer than
    ``n`` pass, the tail holds the best failing ones, flagged, so every figure is over ``n``.
 
@@ -120,7 +121,7 @@ class Verdicts:
     score: np.ndarray  # float: the ranking score (evaluator probability or support)
     support: np.ndarray  # int: candidates within SUPPORT_RADIUS (twin-aware)
     repair: list[str]  # the move that freed the grasp, "" for none
-    evaluator: np.ndarray | None = None  # float: the evaluator's P(success), when it ran
+    evaluator: np.ndarray | None = None  # float: the evaluator's P(success) where it ran (passing grasps), else NaN
 
     def reason(self, i: int) -> str:
         """One line for grasp ``i``: ``ok``, ``ok (repaired: …)``, or what failed."""
@@ -142,7 +143,7 @@ class Verdicts:
             "score": float(self.score[i]),
             "support": int(self.support[i]),
             "repair": self.repair[i] or None,
-            "evaluator": None if self.evaluator is None else float(self.evaluator[i]),
+            "evaluator": None if self.evaluator is None or np.isnan(self.evaluator[i]) else float(self.evaluator[i]),
             "reason": self.reason(i),
         }
 
@@ -349,12 +350,14 @@ class Pipeline:
         sup = support(vectors)
         probs = None
         evaluator = getattr(self.detector, "evaluator", None)
+        score = sup / max(len(sup) - 1, 1)
         if evaluator is not None and not request.raw:
+            # Only grasps that pass are ranked by the evaluator (they come first); the flagged tail keeps support.
             text = self.detector.encode_text([request.prompt.strip()])[0]
-            probs = evaluator.predict(scene.context, text, xyz, pts[:, 3:6], poses, widths)
-            score = probs
-        else:
-            score = sup / max(len(sup) - 1, 1)
+            probs = np.full(len(widths), np.nan)
+            ok = np.nonzero(passed)[0]
+            probs[ok] = evaluator.predict(scene.context, text, xyz, pts[:, 3:6], poses[ok], widths[ok])
+            score = np.where(passed, probs, score)
         order = np.arange(len(widths)) if request.raw else deliver_order(passed, score, request.n)
         t_score = time.perf_counter()
         verdicts = Verdicts(collides[order], held[order], passed[order], np.asarray(score, float)[order], sup[order],

@@ -22,7 +22,7 @@ from app.api.service import ServiceState
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
 from app.scene_sources import SceneSource, open_source
-from app.viewer.session import ViewerSession
+from app.viewer.session import ViewerSession, on_worker
 from model.pipeline import Pipeline
 from app.commands.sample import DEFAULT_CHECKPOINT, load_detector
 from model.detector import Detector
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         store = open_store(args.data, args.store)
         robot = load_robot(args.robot_urdf, args.tool_frame, args.tool_offset)
         T_base_camera = load_base_pose(args.base_pose) if args.base_pose else None
-        detector, why = load_detector(args.checkpoint, args.device)
+        detector, why = on_worker(load_detector, args.checkpoint, args.device)  # all torch work on one thread
     except LGrasp6DError as exc:
         print(f"lgrasp6d-viewer: error: {exc}", file=sys.stderr)
         return 2

@@ -113,8 +113,16 @@ class _Job:
 
 # One long-lived worker runs every session's detections (the compute lock serialises them anyway).
 # torch sets up its intra-op threads once per calling thread: a fresh thread per detection cost
-# 0.2 s each (0.28 s -> 0.48 s for DDIM-20 without NPG, measured).
+# 0.2 s each (0.28 s -> 0.48 s for DDIM-20 without NPG, measured). And once a second thread has
+# run torch (loading the model counts), every thread's torch work stays slower on this 2-core
+# machine (one scene encoding 0.21 s -> 0.30 s, measured): so the model is loaded on this worker
+# too (:func:`on_worker`) and no other viewer thread computes.
 _WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lgrasp6d-detect")
+
+
+def on_worker(fn, *args, **kwargs):
+    """Run ``fn`` on the detection worker and return its result (model loading, benchmarks)."""
+    return _WORKER.submit(fn, *args, **kwargs).result()
 
 
 def _is_client(target: Any) -> bool:

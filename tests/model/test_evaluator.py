@@ -101,7 +101,9 @@ def test_training_learns_and_the_evaluator_rides_in_the_checkpoint(labelled, ckp
         torch.testing.assert_close(a, b)
     delivery = Pipeline(det).run(scene_points, DetectRequest("Take the blue mug", n=6, steps=3, oversample=2))
     assert delivery.evaluator == "test-evaluator" and delivery.verdicts.evaluator is not None
-    np.testing.assert_allclose(delivery.verdicts.score, delivery.verdicts.evaluator)
+    v = delivery.verdicts
+    np.testing.assert_allclose(v.score[v.passed], v.evaluator[v.passed])
+    assert np.isnan(v.evaluator[~v.passed]).all(), "the flagged tail is not scored by the evaluator"
 
 
 def test_a_broken_evaluator_is_a_checkpoint_error(ckpt, tmp_path):
