@@ -153,13 +153,7 @@ def points_in_gripper(
     ``rule="reference"`` equals ``gripper_mesh(w, pose).contains(points)`` (odd prism count);
     ``rule="union"`` is inside any prism.
     """
-    points, poses, widths = check_geometry(points, poses, widths)
-    out = np.zeros((poses.shape[0], points.shape[0]), dtype=bool)
-    if out.size == 0:
-        return out
-    m_idx, p_idx, _ = _marker_hits(points, poses, widths, rule)
-    out[m_idx, p_idx] = True
-    return out
+    return gripper_parts_hit(points, poses, widths, rule) > 0
 
 
 def gripper_parts_hit(

@@ -206,3 +206,21 @@ def test_partial_real_samples_open_at_the_first_scene_with_a_cloud(server, detec
     assert s.scene is not None and s.scene.points.shape[1] == 6
     no_cloud = next(i for i in source.scene_ids() if not source.dataset.files(i).pc)
     assert not s.load_scene(no_cloud) and "no point cloud" in s.scene_info.content
+
+
+def test_readout_shows_raw_beside_delivered_and_the_raw_box_returns_plain_samples(session):
+    prompt = session.scene.prompts[0]
+    session.n_slider.value = 8
+    session.steps.value = 3
+    session.prompt.value = prompt
+    delivered = session.wait()
+    text = session.readout.content
+    assert "**8 grasps delivered** from 32 samples" in text and "delivered: success" in text and "raw: success" in text
+    assert len(delivered.delivery.raw.widths) == 32
+    assert delivered.order.tolist() == list(range(8)), "the pipeline's order is the order shown"
+    session.raw.value = True  # re-samples the same prompt and seed
+    raw = session.wait()
+    assert raw is not delivered and raw.settings.raw
+    assert "**8 raw samples**" in session.readout.content
+    plain = session.detector.detect(session.scene.points, prompt, n=8, steps=3, seed=0, npg=raw.delivery.npg)
+    np.testing.assert_allclose(raw.detection.poses, plain.poses)
