@@ -115,3 +115,60 @@ def test_empty_and_nan_inputs_raise():
         target_rate(pts, np.zeros(9, bool), np.eye(4)[None], np.array([0.1]))
     with pytest.raises(InputError, match="target 5"):
         confusion_rate(pts, np.zeros((2, 10), bool), 5, np.eye(4)[None], np.array([0.1]))
+
+
+def test_a_canonical_copy_of_real_labels_is_fully_covered_twin_aware(sample_grasps):
+    from model.grasp import canonical_poses
+    from model.metrics import coverage_rate_twin, earth_movers_distance_twin
+
+    some_flipped = 0
+    for _, poses, widths in sample_grasps[:12]:
+        gt = poses_to_vectors(poses, widths)
+        copy = poses_to_vectors(canonical_poses(poses), widths)
+        assert coverage_rate_twin(gt, copy) == 1.0
+        assert earth_movers_distance_twin(gt, copy) == pytest.approx(0.0, abs=1e-9)
+        assert coverage_rate(gt, copy) == pytest.approx(_textbook_cr(gt, copy)), "the reference CR is unchanged"
+        some_flipped += coverage_rate(gt, copy) < 1.0
+    assert some_flipped, "the stored labels hold either twin: the reference CR misses the flipped ones"
+
+
+def test_twin_distance_by_hand():
+    from model.grasp import twin_poses
+    from model.metrics import twin_distances
+
+    pose = np.eye(4)
+    pose[:3, 3] = [0.05, -0.02, 0.6]
+    a = poses_to_vectors(pose[None], np.array([0.08]))
+    b = poses_to_vectors(twin_poses(pose[None]), np.array([0.08]))
+    assert np.linalg.norm(a - b) > 1.0, "the twin is far away in the 7-D space"
+    assert twin_distances(a, b)[0, 0] == pytest.approx(0.0, abs=1e-9)
+    c = a.copy()
+    c[0, 6] += 0.1  # only the width differs
+    assert twin_distances(a, c)[0, 0] == pytest.approx(0.1)
+
+
+def test_success_and_collision_breakdown_on_hand_placed_grippers():
+    from model.metrics import collision_breakdown, grasp_success, success_rate
+
+    # a 2 cm cube of points (object 0) at 0.6 m, another cube (object 1) 0.3 m to the side, a table plane below
+    g = np.linspace(-0.01, 0.01, 5)
+    cube = np.stack(np.meshgrid(g, g, g), -1).reshape(-1, 3)
+    obj0, obj1 = cube + [0, 0, 0.6], cube + [0.3, 0, 0.6]
+    table = np.c_[np.linspace(-0.4, 0.4, 40), np.full(40, 0.05), np.full(40, 0.75)]
+    points = np.concatenate([obj0, obj1, table])
+    masks = {0: np.r_[np.ones(125), np.zeros(165)].astype(bool), 1: np.r_[np.zeros(125), np.ones(125), np.zeros(40)].astype(bool)}
+
+    def at(centre):  # approach along +z, closing along x: the closing volume's middle at `centre`
+        pose = np.eye(4)
+        pose[:3, 3] = np.asarray(centre) - [0, 0, 0.155]
+        return pose
+
+    poses = np.stack([at([0, 0, 0.6]), at([0.3, 0, 0.6]), at([0, 0, 0.63]), at([0.0, 0.2, 0.6])])
+    widths = np.array([0.08, 0.08, 0.08, 0.08])
+    # 0: around object 0; 1: around object 1; 2: pushed 3 cm deeper, the bar hits object 0; 3: empty air
+    ok = grasp_success(points, masks, 0, poses, widths)
+    assert ok.tolist() == [True, False, False, False]
+    assert success_rate(points, masks, 0, poses, widths) == 0.25
+    b = collision_breakdown(points, masks, 0, poses, widths)
+    assert b["any"] == 0.25 and b["target"] == 0.25 and b["other"] == 0.0 and b["background"] == 0.0
+    assert b["bar"] == 0.25 and b["fingers"] == 0.0 and b["stem"] == 0.0
