@@ -18,7 +18,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app.api.load_test import run_load  # noqa: E402
+from benchmarks.load_test import run_load  # noqa: E402
 from app.api.server import BackgroundServer  # noqa: E402
 from app.api.service import ServiceState  # noqa: E402
 from app.scene_sources import open_source  # noqa: E402

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.commands.sample import resolve_checkpoint
+from model.default_checkpoint import resolve_checkpoint
 from model.atomic import write_atomic
 from model.defaults import DEFAULT_STEPS, DEFAULT_W
 from model.errors import LGrasp6DError

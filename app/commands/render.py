@@ -12,7 +12,8 @@ from collections import Counter
 
 import numpy as np
 
-from app.commands.sample import add_guidance_arguments, resolve_checkpoint
+from app.commands.sample import add_guidance_arguments
+from model.default_checkpoint import resolve_checkpoint
 from app.render_grasps import PALETTE, STATUS_STYLE, grasp_status, render_grasps, save_png
 from model.errors import LGrasp6DError
 from model.defaults import DEFAULT_STEPS, DEFAULT_W

@@ -11,38 +11,9 @@ import numpy as np
 from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W
 from model.detector import Detector
 from model.errors import LGrasp6DError
+from model.default_checkpoint import resolve_checkpoint
 from model.ga6d_io import Dataset
 from model.pipeline import DetectRequest, Delivery, Pipeline
-
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_CHECKPOINT = REPO / "checkpoints" / "lgrasp6d-minilm.pt"
-
-
-def resolve_checkpoint(path: str | None) -> Path:
-    """``--checkpoint`` or the shipped default ``checkpoints/lgrasp6d-minilm.pt``."""
-    if path is not None:
-        return Path(path)
-    if DEFAULT_CHECKPOINT.is_file():
-        return DEFAULT_CHECKPOINT
-    raise LGrasp6DError(
-        f"no --checkpoint given and no default checkpoint at {DEFAULT_CHECKPOINT}: "
-        "train one with `lgrasp6d train` or pass --checkpoint FILE"
-    )
-
-
-def load_detector(checkpoint: str | None, device: str | None) -> tuple[Detector | None, str | None]:
-    """The detector, or None and the reason when no ``--checkpoint`` was given and the default is unusable.
-
-    A ``--checkpoint`` the user named that fails to load raises: that is an error, not a fallback.
-    The viewer and the service still browse and review without a model.
-    """
-    try:
-        return Detector.from_checkpoint(resolve_checkpoint(checkpoint), device=device), None
-    except LGrasp6DError as exc:
-        if checkpoint:
-            raise
-        return None, str(exc)
-
 
 def add_guidance_arguments(parser: argparse.ArgumentParser) -> None:
     """``--npg`` / ``--no-npg`` into ``args.npg``; neither leaves None: the checkpoint's choice."""

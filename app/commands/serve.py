@@ -9,7 +9,7 @@ import uvicorn
 from annotate.review_store import open_store
 from app.api.server import read_token
 from app.api.service import DEFAULT_MAX_UPLOAD, ServiceState, create_app
-from app.commands.sample import DEFAULT_CHECKPOINT, load_detector
+from model.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import load_robot
 from app.scene_sources import open_source

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from app.commands.sample import resolve_checkpoint
+from model.default_checkpoint import resolve_checkpoint
 from model.atomic import write_atomic
 from model.detector import Detector
 from model.ga6d_io import Dataset

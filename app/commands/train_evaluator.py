@@ -9,7 +9,7 @@ from pathlib import Path
 
 import torch
 
-from app.commands.sample import resolve_checkpoint
+from model.default_checkpoint import resolve_checkpoint
 from model import evaluator_data
 from model.checkpoint import with_evaluator
 from model.detector import Detector

@@ -24,7 +24,7 @@ from app.ik.robot import Robot, load_robot
 from app.scene_sources import SceneSource, open_source
 from app.viewer.session import ViewerSession, on_worker
 from model.pipeline import Pipeline
-from app.commands.sample import DEFAULT_CHECKPOINT, load_detector
+from model.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
 from model.detector import Detector
 from model.errors import LGrasp6DError
 

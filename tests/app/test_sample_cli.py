@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from app.cli import main
-from app.commands import sample as sample_cmd
+from model import default_checkpoint
 from model.checkpoint import save_checkpoint
 from model.network import LGrasp6DNet
 
@@ -62,7 +62,7 @@ def test_bad_input_exits_2_with_one_line(ckpt, tmp_path, capsys, monkeypatch):
     assert "text encoder 'clip' needs" in _error(capsys, _sample("--checkpoint", str(clip)))
     mislabelled = save_checkpoint(tmp_path / "m.pt", LGrasp6DNet(512).state_dict(), config, "minilm")
     assert "width 512 does not match text encoder 'minilm'" in _error(capsys, _sample("--checkpoint", str(mislabelled)))
-    monkeypatch.setattr(sample_cmd, "DEFAULT_CHECKPOINT", tmp_path / "absent.pt")
+    monkeypatch.setattr(default_checkpoint, "DEFAULT_CHECKPOINT", tmp_path / "absent.pt")
     assert "train one with `lgrasp6d train` or pass --checkpoint" in _error(capsys, _sample())
     pc_less = tmp_path / "data"
     (pc_less / "grasp_prompt").mkdir(parents=True)

@@ -13,7 +13,7 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api.load_test import run_load
+from benchmarks.load_test import run_load
 from app.api.server import BackgroundServer
 from app.api.service import ServiceState, create_app
 from app.scene_sources import open_source
