@@ -1,6 +1,6 @@
 """REST API under load on loopback: 200 detection requests from 8 concurrent clients.
 
-Run: ``python benchmarks/bench_api_load.py [--requests 200] [--clients 8] [--checkpoint CKPT]``.
+Run: ``python -m benchmarks.bench_api_load [--requests 200] [--clients 8] [--checkpoint CKPT]``.
 Baseline in the same run: the same requests sent one at a time by one client. Reports status
 counts (only 200 and the documented 503 are allowed), latency percentiles, throughput, peak-RSS
 growth, and whether every answer equals the single-request answer for its seed.
@@ -16,15 +16,14 @@ from pathlib import Path
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from benchmarks.load_test import run_load  # noqa: E402
-from app.api.server import BackgroundServer  # noqa: E402
-from app.api.service import ServiceState  # noqa: E402
-from app.scene_sources import open_source  # noqa: E402
-from model.checkpoint import save_checkpoint  # noqa: E402
-from model.detector import Detector  # noqa: E402
-from model.network import LGrasp6DNet  # noqa: E402
+from benchmarks.load_test import run_load
+from app.api.server import BackgroundServer
+from app.api.service import ServiceState
+from app.scene_sources import open_source
+from model.checkpoint import save_checkpoint
+from model.detector import Detector
+from model.network import LGrasp6DNet
 
 SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"
 

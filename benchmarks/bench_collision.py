@@ -1,6 +1,6 @@
 """Collision test of 64 grippers against an 8192-point scene: ours vs trimesh's ``contains``.
 
-Run: ``python benchmarks/bench_collision.py``. Uses a real sample cloud from ../shared when
+Run: ``python -m benchmarks.bench_collision``. Uses a real sample cloud from ../shared when
 present, else a synthetic one. Both sides answer the same question (which points are inside
 each gripper marker); the table also reports how often they agree.
 """
@@ -15,9 +15,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from trimesh.ray.ray_triangle import RayMeshIntersector
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from model.gripper import gripper_collides, gripper_mesh, points_in_gripper  # noqa: E402
+from model.gripper import gripper_collides, gripper_mesh, points_in_gripper
 
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "grasp-anything-6d" / "pc"
 

@@ -1,6 +1,6 @@
 """Lifting speed: scenes per second per core, and the collision filter's cost per grasp.
 
-Run: ``python benchmarks/bench_lift.py [--src GA2D_DIR] [--scenes 4]``. Without ``--src`` it
+Run: ``python -m benchmarks.bench_lift [--src GA2D_DIR] [--scenes 4]``. Without ``--src`` it
 first generates ``--scenes`` synthetic scenes with the 2D layout (not timed). No depth model:
 depth maps come from the files. Baselines in the same run: one worker for the lifting rate, and
 the foundation's vectorised marker test for the python-fcl collision filter.
@@ -16,14 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from annotate.ga2d_io import GA2DDataset  # noqa: E402
-from annotate.grasp_filters import SceneCollider  # noqa: E402
-from annotate.lift import lift_geometry  # noqa: E402
-from annotate.lift_job import lift_dataset  # noqa: E402
-from annotate.synth import synthesize  # noqa: E402
-from model.gripper import points_in_gripper  # noqa: E402
+from annotate.ga2d_io import GA2DDataset
+from annotate.grasp_filters import SceneCollider
+from annotate.lift import lift_geometry
+from annotate.lift_job import lift_dataset
+from annotate.synth import synthesize
+from model.gripper import points_in_gripper
 
 
 def main() -> int:

@@ -1,6 +1,6 @@
 """The detection pipeline's stages against plain sampling, for several K (candidates per returned grasp).
 
-Run: ``python benchmarks/bench_pipeline.py [--checkpoint CKPT] [--repeats N]``. Uses the shipped
+Run: ``python -m benchmarks.bench_pipeline [--checkpoint CKPT] [--repeats N]``. Uses the shipped
 checkpoint and the demo scenes. The baseline, measured in the same run, is the plain
 ``Detector.detect`` of 64 grasps with its scene encoding (what every front end returned before
 the pipeline). Two pipeline cases: the first prompt on a scene (its encoding is made) and a
@@ -19,12 +19,11 @@ from pathlib import Path
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from model.defaults import DEFAULT_OVERSAMPLE  # noqa: E402
-from model.detector import Detector  # noqa: E402
-from model.ga6d_io import Dataset  # noqa: E402
-from model.pipeline import DetectRequest, Pipeline  # noqa: E402
+from model.defaults import DEFAULT_OVERSAMPLE
+from model.detector import Detector
+from model.ga6d_io import Dataset
+from model.pipeline import DetectRequest, Pipeline
 
 FURTHER_BUDGET_S = 0.2
 SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"

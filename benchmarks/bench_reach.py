@@ -1,6 +1,6 @@
 """Reachability speed: one pink IK check (pre-grasp + grasp) per grasp on this CPU.
 
-Run: ``python benchmarks/bench_reach.py [--grasps 64]``. Grasps: ground-truth grasps of the demo
+Run: ``python -m benchmarks.bench_reach [--grasps 64]``. Grasps: ground-truth grasps of the demo
 scenes, seen through the default base pose (a mix of reachable and unreachable). Baseline in the
 same run: the same solves with pink's defaults for streaming control (dt = 0.01 s, velocity and
 configuration limits, 300 iterations). Budget (DESIGN.md): 20 ms per reachability solve.
@@ -19,12 +19,11 @@ import pink
 import pinocchio as pin
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from app.ik.base_pose import DEFAULT_T_BASE_CAMERA  # noqa: E402
-from app.ik.reachability import POSITION_TOL, ORIENTATION_TOL_DEG, Solver, pre_grasp, reach_one  # noqa: E402
-from app.ik.robot import load_robot  # noqa: E402
-from model.ga6d_io import Dataset  # noqa: E402
+from app.ik.base_pose import DEFAULT_T_BASE_CAMERA
+from app.ik.reachability import POSITION_TOL, ORIENTATION_TOL_DEG, Solver, pre_grasp, reach_one
+from app.ik.robot import load_robot
+from model.ga6d_io import Dataset
 
 BUDGET_MS = 20.0
 

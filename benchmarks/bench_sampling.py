@@ -1,6 +1,6 @@
 """Sampling speed for 64 grasps on this machine: ours vs the reference implementation's way.
 
-Run: ``python benchmarks/bench_sampling.py [--quick]``. Random weights, MiniLM width (384), one
+Run: ``python -m benchmarks.bench_sampling [--quick]``. Random weights, MiniLM width (384), one
 real sample scene from ../shared when present (else a synthetic one). The baseline computes as
 the reference code does, in the same run: the scene encoded with ball query by full sort; the
 attention keys/values re-projected from the scene tokens every step; each of the 3 x 64 guidance
@@ -20,11 +20,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from model.diffusion import GuidedEps, Schedule, ddim_step, ddim_timesteps, ddpm_step, guidance_embeddings, sample  # noqa: E402
-from model.network import LGrasp6DNet  # noqa: E402
-from model.reference_ops import encode_reference, predict_noise_reference  # noqa: E402
+from model.diffusion import GuidedEps, Schedule, ddim_step, ddim_timesteps, ddpm_step, guidance_embeddings, sample
+from model.network import LGrasp6DNet
+from model.reference_ops import encode_reference, predict_noise_reference
 
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "grasp-anything-6d" / "pc"
 N_GRASPS = 64

@@ -1,6 +1,6 @@
 """Synthetic scene generation throughput: scenes per second per core, and the time for 1,000 scenes.
 
-    python benchmarks/bench_synth.py [--scenes 8] [--workers 2] [--grasp-anything-2d]
+    python -m benchmarks.bench_synth [--scenes 8] [--workers 2] [--grasp-anything-2d]
 
 The baseline is the same run with one worker, measured first.
 
@@ -14,9 +14,8 @@ import os
 import sys
 import tempfile
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from annotate.synth import synthesize  # noqa: E402
+from annotate.synth import synthesize
 
 
 def _run(scenes: int, seed: int, workers: int, with_2d: bool):

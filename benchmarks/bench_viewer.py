@@ -1,6 +1,6 @@
 """Viewer latency: prompt typed -> final, checked and ranked grippers in the scene.
 
-Run: ``python benchmarks/bench_viewer.py [--checkpoint CKPT] [--repeats N]``. Uses the shipped
+Run: ``python -m benchmarks.bench_viewer [--checkpoint CKPT] [--repeats N]``. Uses the shipped
 checkpoint when present (else random weights of the same shape) and a demo scene from
 ``scenes/``. The baseline, measured in the same run, is the bare ``Detector.detect`` of 64 grasps
 (DDIM-20, with and without NPG) on the viewer's worker thread, what the viewer showed before the
@@ -22,16 +22,15 @@ from pathlib import Path
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-import viser  # noqa: E402
+import viser
 
-from app.scene_sources import open_source  # noqa: E402
-from app.viewer.session import _WORKER, DetectSettings, ViewerSession, on_worker  # noqa: E402
-from model.checkpoint import save_checkpoint  # noqa: E402
-from model.defaults import DEFAULT_OVERSAMPLE  # noqa: E402
-from model.detector import Detector  # noqa: E402
-from model.network import LGrasp6DNet  # noqa: E402
+from app.scene_sources import open_source
+from app.viewer.session import DetectSettings, ViewerSession, on_worker
+from model.checkpoint import save_checkpoint
+from model.defaults import DEFAULT_OVERSAMPLE
+from model.detector import Detector
+from model.network import LGrasp6DNet
 
 BUDGET_S = 0.5
 SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"
@@ -61,7 +60,7 @@ def main() -> int:
         prompt = session.scene.prompts[0]
         settings = DetectSettings(prompt=prompt)
         points = session.scene.points
-        _WORKER.submit(detector.detect, points, prompt, steps=20).result()  # warm-up (text cache, allocator)
+        on_worker(detector.detect, points, prompt)  # warm-up (text cache, allocator)
         session.detect(settings)
         session.wait()
 
@@ -70,7 +69,7 @@ def main() -> int:
             bare, viewer = [], []
             for i in range(args.repeats):
                 t0 = time.perf_counter()  # on the viewer's own worker thread, as the viewer runs it
-                _WORKER.submit(detector.detect, points, prompt, n=64, steps=20, seed=i, npg=npg).result()
+                on_worker(detector.detect, points, prompt, n=64, seed=i, npg=npg)
                 bare.append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
                 session.detect(DetectSettings(prompt=prompt, seed=100 + 10 * npg + i, npg=npg))  # a new seed: the scene is encoded

@@ -1,6 +1,6 @@
 """A bounded load test of a running service: N requests from K concurrent clients on loopback.
 
-Used by the test suite (small) and ``benchmarks/bench_api_load.py`` (200 requests, 8 clients).
+Used by the test suite (small) and ``python -m benchmarks.bench_api_load`` (200 requests, 8 clients).
 Each client sends detection requests for one scene with a seed from a small set; a 503 is retried
 after a short back-off (at most its ``Retry-After``); the report has status counts, latency percentiles, throughput, the
 process's peak RSS growth, and whether every 200 matched the single-request answer for its seed.

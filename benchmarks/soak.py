@@ -1,6 +1,6 @@
 """Soak: the viewer with several browser-like clients and the API under load, for a fixed time on loopback.
 
-Run: ``python benchmarks/soak.py [--minutes 10] [--viewer-clients 3] [--api-clients 4]``.
+Run: ``python -m benchmarks.soak [--minutes 10] [--viewer-clients 3] [--api-clients 4]``.
 Viewer clients are real websocket connections speaking viser's protocol (each gets its own
 session); each session is driven with its own prompt, grasp count and seed, and every finished
 result is checked against what that session asked for (no crosstalk). API clients send /detect
@@ -24,14 +24,13 @@ import viser
 from websockets.sync.client import connect
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from app.api.server import BackgroundServer  # noqa: E402
-from app.api.service import ServiceState  # noqa: E402
-from app.scene_sources import open_source  # noqa: E402
-from app.viewer.main import Viewer  # noqa: E402
-from app.viewer.session import DetectSettings  # noqa: E402
-from model.detector import Detector  # noqa: E402
+from app.api.server import BackgroundServer
+from app.api.service import ServiceState
+from app.scene_sources import open_source
+from app.viewer.main import Viewer
+from app.viewer.session import DetectSettings
+from model.detector import Detector
 
 SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"
 
