@@ -1,0 +1,60 @@
+"""The example scripts a robotics user copies run on the demo data and print what they promise."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from app.api.server import BackgroundServer
+from app.api.service import ServiceState
+from app.ik.base_pose import DEFAULT_T_BASE_CAMERA
+from app.scene_sources import open_source
+from model.default_checkpoint import DEFAULT_CHECKPOINT
+from model.detector import Detector
+from model.ga6d_io import Dataset
+
+REPO = Path(__file__).resolve().parents[2]
+SCENE = "synth-0-000000"
+PROMPT = "Grasp the red box"
+
+
+def _run(*argv: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *argv], cwd=REPO, capture_output=True, text=True, timeout=300)
+
+
+def test_detect_cloud_on_a_ply_prints_base_frame_grasps(tmp_path):
+    import open3d as o3d
+
+    points = Dataset(REPO / "scenes").load_points(SCENE)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[:, :3].astype(np.float64)))
+    pcd.colors = o3d.utility.Vector3dVector(points[:, 3:6].astype(np.float64))
+    ply = tmp_path / "my-table.ply"
+    assert o3d.io.write_point_cloud(str(ply), pcd)
+    done = _run("examples/detect_cloud.py", str(ply), PROMPT, "--top", "3", "--json")
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert out["delivered"] == 64 and len(out["grasps"]) == 3 and out["grasps"][0]["passed"]
+    for g in out["grasps"]:
+        pose = np.array(g["pose_base"])
+        np.testing.assert_allclose(pose[:3, 3], g["position_base_m"], atol=1e-4)
+        # back in the camera frame the grasp sits in front of the sensor, where the table is
+        assert 0.3 < (np.linalg.inv(DEFAULT_T_BASE_CAMERA) @ pose)[2, 3] < 1.5
+
+
+def test_robot_client_gets_the_best_grasp_from_the_service():
+    state = ServiceState(open_source(REPO / "scenes"), Detector.from_checkpoint(DEFAULT_CHECKPOINT), T_base_camera=DEFAULT_T_BASE_CAMERA)
+    server = BackgroundServer(state, port=0).start()
+    try:
+        done = _run("examples/robot_client.py", "--url", f"http://127.0.0.1:{server.port}", "--scene", SCENE, "--prompt", PROMPT)
+        assert done.returncode == 0, done.stderr
+        best = json.loads(done.stdout)["best"]
+        assert best["rank"] == 1 and best["reason"].startswith("ok")
+        np.testing.assert_allclose(np.array(best["pose_base"]), DEFAULT_T_BASE_CAMERA @ np.array(best["pose"]), atol=1e-9)
+        bad = _run("examples/robot_client.py", "--url", f"http://127.0.0.1:{server.port}", "--scene", "nope", "--prompt", PROMPT)
+        assert bad.returncode != 0 and "404" in bad.stderr
+    finally:
+        server.stop()
