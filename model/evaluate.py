@@ -41,7 +41,6 @@ from model.metrics import (
     success_rate,
     target_rate,
 )
-from model.defaults import DEFAULT_STEPS
 from model.pipeline import DetectRequest, Pipeline
 from model.train_data import Split, split_ids
 
@@ -247,7 +246,8 @@ def evaluate(
         if delivered.counts["success_rate"]:
             bar.set_postfix(success=f"{delivered.mean('success_rate'):.3f}", raw=f"{raw.mean('success_rate'):.3f}")
     bar.close()
-    settings = {"npg": npg, "w": request.w if npg else None, "steps": request.steps if request.sampler == "ddim" and request.steps else (DEFAULT_STEPS if request.sampler == "ddim" else detector.schedule.T), "sampler": request.sampler,
+    settings = {"npg": npg, "w": request.w if npg else None, "sampler": request.sampler,
+                "steps": pipeline.detector.check_request("x", request.n, request.sampler, request.steps),
                 "n": request.n, "seed": request.seed, "raw_only": request.raw,
                 "oversample": 1 if request.raw else request.oversample, "repair": request.repair and not request.raw,
                 "evaluator": None if request.raw else pipeline.evaluator_name}

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from model.grasp import MAX_WIDTH
-from model.gripper import CLOSING_HALF_Y, FINGER_TIP, HALF_SPAN, REFERENCE_WIDTH, STEM_TOP, to_grasp_frames
+from model.gripper import CLOSING_HALF_Y, FINGER_TIP, HALF_SPAN, REFERENCE_WIDTH, STEM_TOP, slab_candidates
 
 PATCH_POINTS = 48
 PATCH_MARGIN_X = 0.02  # m beyond the finger's x
@@ -61,10 +61,7 @@ def patches(points: np.ndarray, colours: np.ndarray, poses: np.ndarray, widths: 
     extras[:, 0] = widths / MAX_WIDTH
     if m == 0:
         return feats, valid, extras
-    y_axis = poses[:, :3, 1]
-    y_local = points @ y_axis.T - np.einsum("mj,mj->m", poses[:, :3, 3], y_axis)[None, :]  # (P, M)
-    p_idx, m_idx = np.nonzero(np.abs(y_local) <= PATCH_HALF_Y)
-    q = np.einsum("kj,kji->ki", points[p_idx] - poses[m_idx, :3, 3], poses[m_idx, :3, :3])
+    m_idx, p_idx, q = slab_candidates(points, poses, PATCH_HALF_Y)  # the gripper tests' pre-filter, a wider slab
     half_x = HALF_SPAN * widths[m_idx] / REFERENCE_WIDTH
     box = (np.abs(q[:, 0]) <= half_x + PATCH_MARGIN_X) & (q[:, 2] >= PATCH_Z[0]) & (q[:, 2] <= PATCH_Z[1])
     p_idx, m_idx, q, half_x = p_idx[box], m_idx[box], q[box], half_x[box]

@@ -107,7 +107,7 @@ def to_grasp_frames(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return points @ rot - np.einsum("mj,mji->mi", poses[:, :3, 3], rot)[:, None, :]
 
 
-def _slab_candidates(points: np.ndarray, poses: np.ndarray, half_y: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def slab_candidates(points: np.ndarray, poses: np.ndarray, half_y: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(grasp, point) index pairs with |y_local| <= half_y, and those points in the grasp frame ``(K, 3)``.
 
     The gripper is a thin slab in its own y, so one (P, M) product of the y axis alone discards
@@ -132,7 +132,7 @@ PARTS = ("stem", "bar", "fingers")  # part codes 1, 2, 3 of :func:`gripper_parts
 
 def _marker_hits(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, rule: Rule, slab=None):
     """(grasp index, point index, part code 1..3) of every scene point inside a marker, by ``rule``."""
-    m_idx, p_idx, q = slab if slab is not None else _slab_candidates(points, poses, RADIUS + 1e-9)
+    m_idx, p_idx, q = slab if slab is not None else slab_candidates(points, poses, RADIUS + 1e-9)
     half_x = HALF_SPAN * widths[m_idx] / REFERENCE_WIDTH + RADIUS
     near = (q[:, 2] >= -RADIUS) & (q[:, 2] <= FINGER_TIP + RADIUS) & (np.abs(q[:, 0]) <= half_x + 1e-9)
     m_idx, p_idx, q = m_idx[near], p_idx[near], q[near]
@@ -182,7 +182,7 @@ def points_in_closing_volume(points: np.ndarray, poses: np.ndarray, widths: np.n
     out = np.zeros((poses.shape[0], points.shape[0]), dtype=bool)
     if out.size == 0:
         return out
-    m_idx, p_idx, q = _slab_candidates(points, poses, CLOSING_HALF_Y)
+    m_idx, p_idx, q = slab_candidates(points, poses, CLOSING_HALF_Y)
     half_x = HALF_SPAN * widths[m_idx] / REFERENCE_WIDTH
     hit = (np.abs(q[:, 0]) < half_x) & (np.abs(q[:, 1]) < CLOSING_HALF_Y) & (q[:, 2] > STEM_TOP) & (q[:, 2] < FINGER_TIP)
     out[m_idx[hit], p_idx[hit]] = True
@@ -195,7 +195,7 @@ def grasp_checks(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> t
     m = poses.shape[0]
     if m == 0 or points.shape[0] == 0:
         return np.zeros(m, bool), np.zeros(m, int)
-    m_idx, p_idx, q = _slab_candidates(points, poses, max(RADIUS + 1e-9, CLOSING_HALF_Y))
+    m_idx, p_idx, q = slab_candidates(points, poses, max(RADIUS + 1e-9, CLOSING_HALF_Y))
     thin = np.abs(q[:, 1]) <= RADIUS + 1e-9
     hit_m, _, _ = _marker_hits(points, poses, widths, "reference", (m_idx[thin], p_idx[thin], q[thin]))
     collides = np.zeros(m, bool)

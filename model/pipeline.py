@@ -27,7 +27,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -237,28 +237,16 @@ def repair(
     unchanged), and the re-checked collides / held arrays.
     """
     m = len(widths)
-    names = [""] * m
-    if m == 0 or not moves:
-        c, h = check(points, poses, widths) if m else (np.zeros(0, bool), np.zeros(0, int))
-        return np.asarray(poses, float), np.asarray(widths, float), names, c, h
-    moved = [apply_move(poses, widths, mv) for mv in moves]
+    # One batch of checks: the grasps as they are (row 0), then each move.
+    moved = [(np.asarray(poses, float), np.asarray(widths, float))] + [apply_move(poses, widths, mv) for mv in moves]
     all_poses = np.concatenate([p for p, _ in moved])
     all_widths = np.concatenate([w for _, w in moved])
     collides, held = check(points, all_poses, all_widths)
-    ok = (~collides & (held >= MIN_HELD_POINTS)).reshape(len(moves), m)
-    first = np.where(ok.any(0), ok.argmax(0), -1)
-    out_p, out_w = np.array(poses, float, copy=True), np.array(widths, float, copy=True)
-    out_c, out_h = np.ones(m, bool), np.zeros(m, int)
-    base_c, base_h = check(points, poses, widths)
-    for i in range(m):
-        k = first[i]
-        if k < 0:
-            out_c[i], out_h[i] = base_c[i], base_h[i]
-            continue
-        j = k * m + i
-        out_p[i], out_w[i], out_c[i], out_h[i] = all_poses[j], all_widths[j], collides[j], held[j]
-        names[i] = moves[k].name
-    return out_p, out_w, names, out_c, out_h
+    ok = (~collides & (held >= MIN_HELD_POINTS)).reshape(len(moved), m)[1:]
+    chosen = np.where(ok.any(0), ok.argmax(0) + 1, 0) if len(moves) else np.zeros(m, int)  # 0: unchanged
+    rows = chosen * m + np.arange(m)
+    names = [moves[k - 1].name if k else "" for k in chosen]
+    return all_poses[rows], all_widths[rows], names, collides[rows], held[rows]
 
 
 def support(vectors: np.ndarray, radius: float = SUPPORT_RADIUS) -> np.ndarray:
@@ -285,17 +273,16 @@ class Pipeline:
 
     @property
     def evaluator_name(self) -> str | None:
-        ev = getattr(self.detector, "evaluator", None)
+        ev = self.detector.evaluator
         return None if ev is None else ev.name
 
     def validate(self, request: DetectRequest) -> bool:
         """Check a request before it is queued (one-line InputError); the guidance it will use."""
         det = self.detector
         det.check_request(request.prompt, request.n, request.sampler, request.steps)
-        for name in ("oversample",):
-            value = getattr(request, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise InputError(f"{name} must be an integer >= 1, got {value!r}")
+        k = request.oversample
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise InputError(f"oversample must be an integer >= 1, got {k!r}")
         npg = det.guidance(request.npg)
         mode = request.resolved_negative_mode(npg)
         if request.negatives and not npg:
@@ -349,7 +336,7 @@ class Pipeline:
         passed = ~collides & (held >= MIN_HELD_POINTS)
         sup = support(vectors)
         probs = None
-        evaluator = getattr(self.detector, "evaluator", None)
+        evaluator = self.detector.evaluator
         score = sup / max(len(sup) - 1, 1)
         if evaluator is not None and not request.raw:
             # Only grasps that pass are ranked by the evaluator (they come first); the flagged tail keeps support.
@@ -367,7 +354,3 @@ class Pipeline:
         return Delivery(request, npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
                         None if request.raw or evaluator is None else evaluator.name)
 
-
-def with_defaults(request: DetectRequest, **changes: Any) -> DetectRequest:
-    """A copy of ``request`` with ``changes`` (None values keep the request's own)."""
-    return replace(request, **{k: v for k, v in changes.items() if v is not None})

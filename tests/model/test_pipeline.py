@@ -44,12 +44,17 @@ def test_check_is_the_cfr_rule_and_the_closing_volume(scene, sample_points, samp
         np.testing.assert_array_equal(held, points_in_closing_volume(points[:, :3], poses, widths).sum(1))
 
 
-def test_a_planted_collision_is_repaired_and_rechecked(scene):
+def _pushed_labels(scene, k: int, forward: float):
+    """The first ``k`` free labelled grasps of the demo scene pushed ``forward`` m along their approach axis, and their checks."""
     points, grasps = scene
     xyz = points[:, :3].astype(float)
     poses, widths = _free_labels(points, grasps)
-    pushed, w = apply_move(poses[:20], widths[:20], Move("forward 1.5 cm", back=-0.015))
-    collides, _ = check(xyz, pushed, w)
+    pushed, w = apply_move(poses[:k], widths[:k], Move(f"forward {forward} m", back=-forward))
+    return xyz, pushed, w, check(xyz, pushed, w)
+
+
+def test_a_planted_collision_is_repaired_and_rechecked(scene):
+    xyz, pushed, w, (collides, _) = _pushed_labels(scene, 20, 0.015)
     assert collides.any(), "pushing labelled grasps 1.5 cm into their object makes some collide"
     idx = np.nonzero(collides)[0]
     fixed_p, fixed_w, names, c, h = repair(xyz, pushed[idx], w[idx])
@@ -66,11 +71,7 @@ def test_a_planted_collision_is_repaired_and_rechecked(scene):
 
 
 def test_a_grasp_buried_in_the_table_is_never_delivered_as_passing(scene):
-    points, grasps = scene
-    xyz = points[:, :3].astype(float)
-    poses, widths = _free_labels(points, grasps)
-    buried, w = apply_move(poses[:1], widths[:1], Move("into the table", back=-0.12))
-    collides, held = check(xyz, buried, w)
+    xyz, buried, w, (collides, held) = _pushed_labels(scene, 1, 0.12)
     assert collides[0]
     _, _, names, c, h = repair(xyz, buried, w)
     assert names == [""] and c[0], "no small move frees a gripper 12 cm deep in the scene"
