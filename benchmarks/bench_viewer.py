@@ -26,7 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 import viser
 
 from app.scene_sources import open_source
-from app.viewer.session import DetectSettings, ViewerSession, on_worker
+from app.viewer.result import DetectSettings
+from app.viewer.tab import ViewerTab
+from app.viewer.worker import on_worker
 from model.checkpoint import save_checkpoint
 from model.defaults import DEFAULT_OVERSAMPLE
 from model.detector import Detector
@@ -56,7 +58,7 @@ def main() -> int:
     detector = on_worker(Detector.from_checkpoint, path, device="cpu")  # as the viewer does: torch on one thread only
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
-        session = ViewerSession(server, open_source(ROOT / "scenes"), detector)
+        session = ViewerTab(server, open_source(ROOT / "scenes"), detector).session
         prompt = session.scene.prompts[0]
         settings = DetectSettings(prompt=prompt)
         points = session.scene.points

@@ -29,7 +29,7 @@ from app.api.server import BackgroundServer
 from app.api.service import ServiceState
 from app.scene_sources import open_source
 from app.viewer.main import Viewer
-from app.viewer.session import DetectSettings
+from app.viewer.result import DetectSettings
 from model.detector import Detector
 
 SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"

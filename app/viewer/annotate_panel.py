@@ -11,15 +11,13 @@ when, and the view reloads.
 from __future__ import annotations
 
 import getpass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from annotate.review_store import ACCEPTED, AUTO_OK, AUTO_REJECTED, REJECTED, GraspReview, ReviewError, ReviewStore
-from app.viewer import glyphs
-
-if TYPE_CHECKING:
-    from app.viewer.session import ViewerSession
+from app.scene_sources import ViewScene
+from app.viewer.gripper_nodes import GripperNode
+from app.viewer.session import ViewerSession
 
 STATUS_COLOURS = {
     AUTO_OK: (150, 220, 150),
@@ -35,12 +33,12 @@ NODE = "/world/annotate/grasps"
 class AnnotatePanel:
     """Review controls for one viewer session."""
 
-    def __init__(self, session: "ViewerSession", store: ReviewStore) -> None:
+    def __init__(self, session: ViewerSession, store: ReviewStore) -> None:
         self.session = session
         self.store = store
         self.rows: list[GraspReview] = []  # the object's grasps in the current filter, as last loaded
         self.cursor: int | None = None  # position in ``rows``
-        self._handle = None
+        self.grippers = GripperNode(session.scene_api, NODE, on_click=self.select)
         gui = session.gui
         with gui.add_folder("Annotate") as self.folder:
             self.reviewer = gui.add_text("Reviewer", initial_value=_login())
@@ -64,17 +62,18 @@ class AnnotatePanel:
         self.accept_all.on_click(lambda _: self.decide_all(AUTO_OK, ACCEPTED))
         self.reject_all.on_click(lambda _: self.decide_all(AUTO_REJECTED, REJECTED))
         self.undo_button.on_click(lambda _: self.undo())
+        session.subscribe("scene", self._scene_opened)
 
     # --------------------------------------------------------------------------------- state
     @property
     def scene_id(self) -> str | None:
+        """The open scene's id (None before one opens)."""
         return self.session.scene.id if self.session.scene is not None else None
 
-    def scene_changed(self) -> None:
+    def _scene_opened(self, scene: ViewScene) -> None:
         """A new scene is open: list its objects that have lifted grasps."""
-        sid = self.scene_id
-        objects = sorted({g.obj for g in self.store.grasps(sid)}) if sid else []
-        prompts = self.session.scene.prompts if self.session.scene else []
+        objects = sorted({g.obj for g in self.store.grasps(scene.id)})
+        prompts = scene.prompts
         labels = [f"{i}: {prompts[i]}" if i < len(prompts) else str(i) for i in objects]
         self.object.options = labels or ["(none)"]
         self.object.value = self.object.options[0]
@@ -101,10 +100,8 @@ class AnnotatePanel:
 
     # ------------------------------------------------------------------------------- drawing
     def _draw(self) -> None:
-        scene_api = self.session.scene_api
         if not self.rows:
-            scene_api.remove_by_name(NODE)
-            self._handle = None
+            self.grippers.remove()
             self.info.content = "No lifted grasps here." if self._object() is None else f"No grasps with status {self.filter.value}."
             self._progress()
             return
@@ -113,13 +110,7 @@ class AnnotatePanel:
         colours = np.array([STATUS_COLOURS[g.status] for g in self.rows], dtype=np.uint8)
         if self.cursor is not None:
             colours[self.cursor] = SELECTED
-        wxyz, pos, scales = glyphs.instances(poses, widths)
-        v, f = glyphs.marker()
-        self._handle = scene_api.add_batched_meshes_simple(
-            NODE, v, f, batched_wxyzs=wxyz, batched_positions=pos, batched_scales=scales, batched_colors=colours,
-            lod="off", cast_shadow=False, receive_shadow=False,
-        )
-        self._handle.on_click(lambda ev: self.select(ev.instance_index))
+        self.grippers.show(poses, widths, colours)
         self._describe()
         self._progress()
 
@@ -155,6 +146,7 @@ class AnnotatePanel:
         self._draw()
 
     def step(self, delta: int) -> None:
+        """Select the previous (-1) / next (+1) shown grasp, wrapping around."""
         if self.rows:
             self.cursor = ((self.cursor or 0) + delta) % len(self.rows)
             self._draw()
@@ -193,6 +185,7 @@ class AnnotatePanel:
         return len(rows)
 
     def undo(self) -> None:
+        """Take back this reviewer's last decision in the scene and select that grasp."""
         try:
             g = self.store.undo(self.reviewer.value, self.scene_id)
         except ReviewError as exc:

@@ -1,7 +1,7 @@
 """``lgrasp6d-viewer DATASET_DIR``: serve the viewer for a folder of scenes and print its URL.
 
 The scene list comes from file names (a scene is read when a tab opens it), the checkpoint is
-loaded once and shared, and every browser tab gets its own :class:`~app.viewer.session.ViewerSession`.
+loaded once and shared, and every browser tab gets its own :class:`~app.viewer.tab.ViewerTab`.
 """
 
 from __future__ import annotations
@@ -11,10 +11,8 @@ import logging
 import sys
 import threading
 
-
-import viser
-
 import numpy as np
+import viser
 
 from annotate.review_store import ReviewStore, open_store
 from app.api.server import BackgroundServer, is_loopback, read_token
@@ -22,7 +20,9 @@ from app.api.service import ServiceState
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
 from app.scene_sources import SceneSource, open_source
-from app.viewer.session import ViewerSession, on_worker
+from app.viewer.session import ViewerSession
+from app.viewer.tab import ViewerTab
+from app.viewer.worker import on_worker
 from model.pipeline import Pipeline
 from model.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
 from model.detector import Detector
@@ -32,7 +32,7 @@ log = logging.getLogger("lgrasp6d.viewer")
 
 
 class Viewer:
-    """The server: one source, one detector, one session per connected client."""
+    """The server: one source, one detector, one tab per connected client."""
 
     def __init__(
         self,
@@ -54,8 +54,8 @@ class Viewer:
         self.pipeline = Pipeline(detector) if detector is not None else None  # one scene-encoding cache for every tab
         self.detector_error = detector_error
         self.compute_lock = threading.Lock()
-        self.sessions: dict[int, ViewerSession] = {}
-        self._sessions_lock = threading.Lock()
+        self.tabs: dict[int, ViewerTab] = {}
+        self._tabs_lock = threading.Lock()
         self.server = viser.ViserServer(host=host, port=port, label="LGrasp6D Studio", verbose=False)
         self.server.gui.configure_theme(titlebar_content=None, dark_mode=False)
         self.server.on_client_connect(self._connect)
@@ -63,15 +63,23 @@ class Viewer:
 
     @property
     def port(self) -> int:
+        """The port the viewer listens on (the next free one when the asked port was busy)."""
         return self.server.get_port()
 
+    @property
+    def sessions(self) -> dict[int, ViewerSession]:
+        """Each connected client's session, by client id."""
+        with self._tabs_lock:
+            return {cid: tab.session for cid, tab in self.tabs.items()}
+
     def url(self) -> str:
+        """The address to open in a browser."""
         host = self.server.get_host()
         return f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{self.port}"
 
     def _connect(self, client: viser.ClientHandle) -> None:
         try:
-            session = ViewerSession(
+            tab = ViewerTab(
                 client, self.source, self.detector, self.compute_lock,
                 detector_error=self.detector_error, review_store=self.review_store,
                 robot=self.robot, T_base_camera=self.T_base_camera, pipeline=self.pipeline,
@@ -79,17 +87,18 @@ class Viewer:
         except Exception:  # one tab's failure must not stop the server
             log.exception("building the viewer for client %s", client.client_id)
             return
-        with self._sessions_lock:
-            self.sessions[client.client_id] = session
+        with self._tabs_lock:
+            self.tabs[client.client_id] = tab
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
-        with self._sessions_lock:
-            session = self.sessions.pop(client.client_id, None)
-        if session is not None:
-            session.cancel()
+        with self._tabs_lock:
+            tab = self.tabs.pop(client.client_id, None)
+        if tab is not None:
+            tab.session.cancel()
 
     def stop(self) -> None:
-        for session in list(self.sessions.values()):
+        """Cancel every tab's detection and stop the server."""
+        for session in self.sessions.values():
             session.cancel()
         self.server.stop()
 

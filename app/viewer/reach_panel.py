@@ -13,7 +13,6 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -21,10 +20,9 @@ from scipy.spatial.transform import Rotation
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose, save_base_pose
 from app.ik.reachability import Reach, reachability
 from app.ik.robot import Robot
+from app.viewer.result import Result
+from app.viewer.session import ViewerSession
 from model.errors import LGrasp6DError
-
-if TYPE_CHECKING:
-    from app.viewer.session import Result, ViewerSession
 
 REACHABLE = (0, 200, 255)
 UNREACHABLE = (70, 70, 70)
@@ -41,7 +39,7 @@ def _wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
 class ReachPanel:
     """Reachability controls for one viewer session."""
 
-    def __init__(self, session: "ViewerSession", robot: Robot, T_base_camera: np.ndarray | None = None,
+    def __init__(self, session: ViewerSession, robot: Robot, T_base_camera: np.ndarray | None = None,
                  base_pose_file: str | None = None) -> None:
         self.session = session
         self.robot = robot
@@ -70,6 +68,9 @@ class ReachPanel:
         self.apply_button.on_click(lambda _: self.set_base_from_fields())
         self.save_button.on_click(lambda _: self.save())
         self.load_button.on_click(lambda _: self.load())
+        session.subscribe("scene", lambda _: self.result_changed(None))
+        session.subscribe("result", self.result_changed)
+        session.subscribe("pick", self.grasp_selected)
         self._place_base()
 
     # ---------------------------------------------------------------------------- base pose
@@ -82,11 +83,14 @@ class ReachPanel:
         scene = self.session.scene_api
         T_cam_base = np.linalg.inv(self.T_base_camera)
         visible = bool(self.show_robot.value and self.enabled.value)
+        if self._urdf is not None:  # re-adding the gizmo below replaces the node the arm hangs from
+            self._urdf.remove()
+            self._urdf = None
         self.gizmo = scene.add_transform_controls(
             BASE_NODE, scale=0.25, position=tuple(T_cam_base[:3, 3]), wxyz=_wxyz(T_cam_base[:3, :3]), visible=visible
         )
         self.gizmo.on_update(lambda _: self._from_gizmo())
-        if visible and self._urdf is None:
+        if visible:
             try:
                 from viser.extras import ViserUrdf
 
@@ -95,9 +99,6 @@ class ReachPanel:
             except Exception as exc:  # a user URDF with meshes viser cannot load must not stop the viewer
                 self.summary.content = f"**Arm not drawn:** {type(exc).__name__}: {exc}"
                 self._urdf = None
-        elif not visible and self._urdf is not None:
-            self._urdf.remove()
-            self._urdf = None
 
     def _from_gizmo(self) -> None:
         T_cam_base = np.eye(4)
@@ -106,6 +107,7 @@ class ReachPanel:
         self._set_base(np.linalg.inv(T_cam_base), move_gizmo=False)
 
     def set_base_from_fields(self) -> None:
+        """Move the base to the pose typed in the numeric fields."""
         T = np.eye(4)
         T[:3, :3] = Rotation.from_euler("xyz", self.cam_rpy.value, degrees=True).as_matrix()
         T[:3, 3] = self.cam_position.value
@@ -122,6 +124,7 @@ class ReachPanel:
         self.refresh()
 
     def save(self) -> Path | None:
+        """Write the base pose to the file named in the panel; its path, or None with the reason shown."""
         try:
             path = save_base_pose(self.file.value, self.T_base_camera)
         except (LGrasp6DError, OSError) as exc:
@@ -131,6 +134,7 @@ class ReachPanel:
         return path
 
     def load(self) -> bool:
+        """Read the base pose from the file named in the panel; False with the reason shown."""
         try:
             T = load_base_pose(self.file.value)
         except LGrasp6DError as exc:
@@ -140,8 +144,8 @@ class ReachPanel:
         return True
 
     # -------------------------------------------------------------------------- reachability
-    def result_changed(self, result: "Result") -> None:
-        """A new detection is on screen: drop old answers, check the new grasps when enabled."""
+    def result_changed(self, result: Result | None) -> None:
+        """A new detection (or none, on a new scene) is on screen: drop old answers, check the new grasps when enabled."""
         self.answers = None
         self.refresh()
 
@@ -151,7 +155,7 @@ class ReachPanel:
         if not self.enabled.value or result is None:
             self.summary.content = "" if not self.enabled.value else "Detect grasps first."
             if result is not None and not self.enabled.value:
-                self.session.recolour_detected(None)
+                self.session.colour_grasps(None)
             return
         self.summary.content = "Checking reachability…"
         thread = threading.Thread(target=self._check, args=(result,), daemon=True, name="lgrasp6d-reach")
@@ -159,11 +163,12 @@ class ReachPanel:
         thread.start()
 
     def wait(self, timeout: float = 60.0) -> None:
+        """Block until the running reachability check ends (tests, scripts)."""
         thread = getattr(self, "_thread", None)
         if thread is not None:
             thread.join(timeout)
 
-    def _check(self, result: "Result") -> None:
+    def _check(self, result: Result) -> None:
         start = time.perf_counter()
         try:
             scene = self.session.scene
@@ -178,7 +183,7 @@ class ReachPanel:
         with self._lock:
             self.answers = answers
         colours = np.array([REACHABLE if a.reachable else UNREACHABLE for a in answers], dtype=np.uint8)
-        self.session.recolour_detected(colours)
+        self.session.colour_grasps(colours)
         n = sum(a.reachable for a in answers)
         clear = sum(1 for a in answers if a.reachable and not a.scene_collision)
         self.summary.content = (
@@ -207,8 +212,12 @@ class ReachPanel:
             threading.Thread(target=self._animate, args=(np.array(a.q_pregrasp), np.array(a.q)), daemon=True).start()
 
     def _animate(self, q_from: np.ndarray, q_to: np.ndarray) -> None:
+        urdf = self._urdf
         for k in range(ANIMATION_FRAMES + 1):
-            if self._urdf is None:
+            if self._urdf is not urdf:
+                return  # the arm was hidden or redrawn meanwhile
+            try:
+                urdf.update_cfg(q_from + (q_to - q_from) * k / ANIMATION_FRAMES)
+            except RuntimeError:  # removed between the check and the update (viser refuses writes to removed nodes)
                 return
-            self._urdf.update_cfg(q_from + (q_to - q_from) * k / ANIMATION_FRAMES)
             time.sleep(ANIMATION_S / ANIMATION_FRAMES)

@@ -6,7 +6,7 @@ import viser
 from annotate.lift_job import lift_dataset
 from annotate.review_store import ReviewStore
 from app.scene_sources import open_source
-from app.viewer.session import ViewerSession
+from app.viewer.tab import ViewerTab
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def server():
 
 
 def _session(server, lifted, name):
-    s = ViewerSession(server, open_source(lifted), None, review_store=ReviewStore(lifted / "review.sqlite"))
+    s = ViewerTab(server, open_source(lifted), None, review_store=ReviewStore(lifted / "review.sqlite"))
     s.annotate.reviewer.value = name
     return s
 
@@ -53,7 +53,7 @@ def test_accept_reject_undo_and_progress(server, lifted):
 
 def test_two_tabs_do_not_overwrite_each_other_silently(server, lifted):
     a, b = _session(server, lifted, "ann"), _session(server, lifted, "bob")
-    a.step_scene(+1), b.step_scene(+1)
+    a.scenes.step(+1), b.scenes.step(+1)
     target = a.annotate.rows[0]
     assert b.annotate.rows[0].idx == target.idx
     assert a.annotate.decide_selected("rejected")

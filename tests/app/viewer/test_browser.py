@@ -15,7 +15,7 @@ from PIL import Image
 
 from app.scene_sources import open_source
 from app.viewer.main import Viewer
-from app.viewer.session import DetectSettings
+from app.viewer.result import DetectSettings
 from model.detector import Detector
 
 REPO = Path(__file__).resolve().parents[3]

@@ -10,42 +10,43 @@ from app.ik.base_pose import DEFAULT_T_BASE_CAMERA
 from app.ik.robot import load_robot
 from app.scene_sources import open_source
 from app.viewer.reach_panel import REACHABLE, UNREACHABLE
-from app.viewer.session import DetectSettings, ViewerSession
+from app.viewer.result import DetectSettings
+from app.viewer.tab import ViewerTab
 from model.detector import Detector
 
 REPO = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture
-def session(ckpt):
+def tab(ckpt):
     srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    s = ViewerSession(srv, open_source(REPO / "scenes"), Detector.from_checkpoint(ckpt, device="cpu"), robot=load_robot())
+    s = ViewerTab(srv, open_source(REPO / "scenes"), Detector.from_checkpoint(ckpt, device="cpu"), robot=load_robot())
     yield s
     srv.stop()
 
 
-def test_reachability_colours_and_selected_arm(session):
-    panel = session.reach
-    assert session.detect(DetectSettings(prompt=session.scene.prompts[0], n=8, steps=5))
-    result = session.wait()
+def test_reachability_colours_and_selected_arm(tab):
+    panel = tab.reach
+    assert tab.session.detect(DetectSettings(prompt=tab.session.scene.prompts[0], n=8, steps=5))
+    result = tab.session.wait()
     panel.enabled.value = True
     panel.wait()
     assert panel.answers is not None and len(panel.answers) == 8
-    colours = session._grasp_handles["/world/grasps/detected"].batched_colors
+    colours = tab.results.detected.handle.batched_colors
     expected = [REACHABLE if a.reachable else UNREACHABLE for a in panel.answers]
     assert np.array_equal(colours, np.array(expected, np.uint8))
     assert "reachable" in panel.summary.content and "ms per grasp" in panel.summary.content
-    session.select_grasp(int(result.order[0]))
+    tab.session.pick(int(result.order[0]))
     assert "iiwa_joint_1" in panel.joints.content and "margin" in panel.joints.content
     panel.enabled.value = False
     labels = [result.checks.label(i) for i in range(8)]
     from app.viewer import glyphs
 
-    assert np.array_equal(session._grasp_handles["/world/grasps/detected"].batched_colors, glyphs.colours(labels))
+    assert np.array_equal(tab.results.detected.handle.batched_colors, glyphs.colours(labels))
 
 
-def test_base_pose_fields_save_and_load(session, tmp_path):
-    panel = session.reach
+def test_base_pose_fields_save_and_load(tab, tmp_path):
+    panel = tab.reach
     panel.cam_position.value = (1.0, 0.1, 0.7)
     panel.set_base_from_fields()
     assert np.allclose(panel.T_base_camera[:3, 3], [1.0, 0.1, 0.7])

@@ -1,0 +1,82 @@
+"""The code's shape that the design card fixes: layers import downwards only, the viewer's panels
+know only the session, nothing imports in a circle, and no product module outgrows one job."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGES = ("app", "annotate", "model")
+LAYER = {"app": 2, "annotate": 1, "model": 0}  # app -> annotate -> model
+PANELS = {"scene_panel", "prompt_panel", "results_panel", "annotate_panel", "reach_panel"}
+MAX_VIEWER_LINES = 400
+MAX_MODULE_LINES = 500
+
+
+def _module(path: Path) -> str:
+    parts = path.relative_to(REPO).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _sources() -> dict[str, Path]:
+    return {_module(p): p for pkg in PACKAGES for p in (REPO / pkg).rglob("*.py")}
+
+
+def _imports(path: Path) -> set[str]:
+    """Project modules ``path`` imports at run time (``if TYPE_CHECKING:`` blocks count too: they show intent)."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+            out |= {f"{node.module}.{a.name}" for a in node.names}
+    return {m for m in out if m.split(".")[0] in PACKAGES}
+
+
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    sources = _sources()
+    return {mod: {m for m in _imports(path) if m in sources and m != mod} for mod, path in sources.items()}
+
+
+def test_layers_import_downwards_only(graph):
+    upward = [(a, b) for a, deps in graph.items() for b in deps if LAYER[b.split(".")[0]] > LAYER[a.split(".")[0]]]
+    assert not upward, f"imports against app -> annotate -> model: {upward}"
+
+
+def test_no_import_cycles(graph):
+    state: dict[str, int] = {}  # 1 on the stack, 2 done
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for dep in sorted(graph[node]):
+            if state.get(dep) == 1:
+                pytest.fail("import cycle: " + " -> ".join(path[path.index(dep):] + [dep]))
+            if dep not in state:
+                visit(dep, path + [dep])
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+
+
+def test_viewer_panels_know_only_the_session(graph):
+    for panel in PANELS:
+        deps = {d.removeprefix("app.viewer.") for d in graph[f"app.viewer.{panel}"] if d.startswith("app.viewer.")}
+        assert not deps & PANELS, f"{panel} imports another panel: {deps & PANELS}"
+        assert "tab" not in deps and "main" not in deps, f"{panel} imports what composes it"
+    session_deps = {d.removeprefix("app.viewer.") for d in graph["app.viewer.session"] if d.startswith("app.viewer.")}
+    assert not session_deps & PANELS, "the session must not know its panels"
+
+
+def test_modules_stay_small():
+    sizes = {mod: len(p.read_text().splitlines()) for mod, p in _sources().items()}
+    viewer = {m: n for m, n in sizes.items() if m.startswith("app.viewer") and n > MAX_VIEWER_LINES}
+    assert not viewer, f"viewer modules over {MAX_VIEWER_LINES} lines: {viewer}"
+    big = {m: n for m, n in sizes.items() if n > MAX_MODULE_LINES}
+    assert not big, f"product modules over {MAX_MODULE_LINES} lines: {big}"
