@@ -62,6 +62,7 @@ def points_capture(data: bytes, workspace: Workspace | None = None, seed: int = 
 
 
 def parse_intrinsics(text: str | None) -> dict[str, float]:
+    """The ``intrinsics`` form field, JSON ``{"fx", "fy", "cx", "cy"}`` in pixels, checked finite with positive focal lengths."""
     if not text:
         raise InputError("intrinsics: required with a depth image, JSON {\"fx\", \"fy\", \"cx\", \"cy\"} in pixels")
     try:

@@ -25,6 +25,8 @@ class QueueFull(Exception):
 
 
 class JobQueue:
+    """Model jobs run on ``workers`` threads with at most ``size`` waiting; :meth:`submit` refuses more at once."""
+
     def __init__(self, size: int = 8, workers: int = 1, retry_after: int = 2) -> None:
         self.size = size
         self.retry_after = retry_after
@@ -44,6 +46,7 @@ class JobQueue:
         return fut, queued
 
     def pending(self) -> int:
+        """Jobs waiting for a worker now (not counting the ones running), for ``/healthz``."""
         return self._q.qsize()
 
     def _work(self) -> None:

@@ -52,6 +52,8 @@ class DetectParams(BaseModel):
 
 
 class GraspOut(BaseModel):
+    """One detected grasp, best first, with the checks' verdicts and the score that ranked it."""
+
     rank: int = Field(..., description="1 = best: passes the checks, highest score (no ground truth is used to rank)")
     pose: Matrix4 = Field(..., description="4x4 grasp pose in the camera frame (x right, y down, z forward; metres)")
     pose_base: Matrix4 | None = Field(None, description="the pose in the robot base frame, when a base pose is configured")
@@ -68,6 +70,8 @@ class GraspOut(BaseModel):
 
 
 class Timings(BaseModel):
+    """Where a detection's time went, in milliseconds: waiting for the model, then each stage."""
+
     queue_ms: float
     encode_ms: float
     sample_ms: float
@@ -78,6 +82,8 @@ class Timings(BaseModel):
 
 
 class DetectResponse(BaseModel):
+    """The answer to ``POST /detect``: the ranked grasps, how they were made, and the time taken."""
+
     grasps: list[GraspOut]
     timings: Timings
     raw: bool = Field(False, description="these are the raw samples (the request asked for raw)")
@@ -90,12 +96,16 @@ class DetectResponse(BaseModel):
 
 
 class ReachRequest(BaseModel):
+    """Grasp poses to check against the arm, and optionally where the camera sits in its base frame."""
+
     model_config = ConfigDict(extra="forbid")
     poses: list[Matrix4] = Field(..., min_length=1, max_length=MAX_GRASPS, description="grasp poses in the camera frame")
     T_base_camera: Matrix4 | None = Field(None, description="camera pose in the robot base frame (default: the served one)")
 
 
 class ReviewDecision(BaseModel):
+    """A reviewer's accept and reject lists for one object's grasps (by index), with what they last saw."""
+
     model_config = ConfigDict(extra="forbid")
     reviewer: str = Field(..., min_length=1, max_length=100)
     accept: list[int] = Field(default_factory=list, max_length=100000)
@@ -104,6 +114,8 @@ class ReviewDecision(BaseModel):
 
 
 class ExportRequest(BaseModel):
+    """Where to export the reviewed dataset, and whether untouched ``auto_ok`` grasps go too."""
+
     model_config = ConfigDict(extra="forbid")
     name: str = Field("reviewed", pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="folder name under the export root")
     include_auto_ok: bool = False

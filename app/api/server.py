@@ -14,6 +14,7 @@ from model.errors import InputError
 
 
 def is_loopback(host: str) -> bool:
+    """Whether ``host`` is only reachable from this machine (``localhost`` or a loopback address): then no token is needed."""
     if host == "localhost":
         return True
     try:
@@ -46,6 +47,7 @@ class BackgroundServer:
         self.thread = threading.Thread(target=self.server.run, daemon=True, name="lgrasp6d-api")
 
     def start(self, timeout: float = 10.0) -> "BackgroundServer":
+        """Start serving and wait until the socket is bound; an InputError when it is not within ``timeout`` seconds."""
         self.thread.start()
         deadline = time.monotonic() + timeout
         while not self.server.started:
@@ -56,8 +58,10 @@ class BackgroundServer:
 
     @property
     def port(self) -> int:
+        """The port actually bound (useful after asking for port 0)."""
         return self.server.servers[0].sockets[0].getsockname()[1]
 
     def stop(self) -> None:
+        """Ask uvicorn to finish and wait up to 5 s for its thread."""
         self.server.should_exit = True
         self.thread.join(5)

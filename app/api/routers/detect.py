@@ -1,0 +1,90 @@
+"""The detection route: grasps for a prompt on a served scene or an uploaded capture, queued for the model."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import numpy as np
+from fastapi import APIRouter, HTTPException, Request
+from pydantic import ValidationError
+
+from app.api.captures import depth_capture, points_capture
+from app.api.deps import State, scene_or_404
+from app.api.schemas import DetectParams, DetectResponse
+from app.api.state import ServiceState
+from app.prompt_match import match_prompt
+from model.errors import InputError
+from model.metrics import grasp_landing
+from model.pipeline import Delivery, DetectRequest
+
+router = APIRouter(tags=["detect"])
+GRASP_KEYS = ("rank", "pose", "width", "collision", "held_points", "passed", "score", "evaluator", "repair", "reason", "support")
+TIMED = ("encode", "sample", "check", "repair", "score", "total")
+
+
+async def _params_and_points(state: ServiceState, request: Request) -> tuple[DetectParams, np.ndarray, np.ndarray | None]:
+    """The parameters, the model-input points, and the target's mask when one is known (scoring only)."""
+    ctype = request.headers.get("content-type", "")
+    try:
+        if ctype.startswith("multipart/form-data"):
+            form = await request.form(max_files=4, max_fields=8)
+            try:
+                params = DetectParams.model_validate_json(form.get("params") or "{}")
+                parts = {k: await form[k].read() for k in ("points", "depth", "rgb", "mask") if hasattr(form.get(k), "read")}
+                if "points" in parts:
+                    return params, points_capture(parts["points"], seed=params.seed), None
+                if "depth" in parts:
+                    pts, mask = depth_capture(parts["depth"], form["depth"].filename or "depth.png", form.get("intrinsics"),
+                                              parts.get("rgb"), parts.get("mask"), seed=params.seed)
+                    return params, pts, mask
+                raise InputError("a capture needs a 'points' (.npy) or a 'depth' (PNG mm / .npy m) file part")
+            finally:
+                await form.close()
+        body = await request.body()
+        params = DetectParams.model_validate_json(body or b"{}")
+    except ValidationError as exc:
+        raise HTTPException(422, exc.errors(include_url=False, include_context=False, include_input=False)) from None
+    if params.scene_id is None:
+        raise InputError("give 'scene_id' (JSON) or upload a capture (multipart: params + points or depth + intrinsics)")
+    scene = scene_or_404(state, params.scene_id)
+    target, _ = match_prompt(state.detector.text_encoder, params.prompt, scene.prompts)
+    mask = scene.masks.get(target) if target is not None else None
+    return params, scene.points, mask
+
+
+@router.post("/detect", response_model=DetectResponse)
+async def detect(request: Request, state: State) -> DetectResponse:
+    """Grasps for a prompt: JSON ``{"scene_id", "prompt", ...}``, or multipart ``params`` (JSON) + ``points`` / ``depth`` + ``intrinsics`` [+ ``rgb``, ``mask``]."""
+    if state.detector is None:
+        raise HTTPException(503, f"no model loaded: {state.detector_error}")
+    params, points, mask = await _params_and_points(state, request)
+    job_request = DetectRequest(
+        prompt=params.prompt, n=params.n, sampler=params.sampler, steps=None if params.sampler == "ddpm" else params.steps,
+        w=params.w, npg=params.npg, negatives=tuple(params.negatives), seed=params.seed, raw=params.raw,
+        oversample=params.oversample, repair=params.repair,
+    )
+    state.pipeline.validate(job_request)
+
+    def job() -> tuple[float, Delivery]:
+        started = time.perf_counter()
+        return started, state.pipeline.run(points, job_request)
+
+    fut, queued = state.queue.submit(job)
+    started, out = await asyncio.wrap_future(fut)
+    on_target = None
+    if mask is not None:  # scoring only: the order above never saw the mask
+        on_target, _ = grasp_landing(points[:, :3], {0: mask}, 0, out.poses, out.widths)
+    T = state.T_base_camera
+    grasps = [
+        {
+            **{k: g[k] for k in GRASP_KEYS},
+            "pose_base": (T @ out.poses[i]).tolist() if T is not None else None,
+            "target": None if on_target is None else bool(on_target[i]),
+        }
+        for i, g in enumerate(out.grasps())
+    ]
+    timings = {"queue_ms": (started - queued) * 1e3, **{f"{k}_ms": out.timings[k] * 1e3 for k in TIMED}}
+    return DetectResponse(grasps=grasps, timings=timings, scene_id=params.scene_id, points=int(points.shape[0]),
+                          raw=job_request.raw, candidates=int(len(out.raw.widths)), passed=out.passed,
+                          evaluator=out.evaluator, npg=out.npg)
