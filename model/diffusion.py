@@ -1,5 +1,5 @@
-"""Diffusion around the denoiser: the schedule, the training loss, DDPM/DDIM sampling with
-negative prompt guidance.
+"""Diffusion around the denoiser: the schedule and DDPM/DDIM sampling with negative prompt guidance
+(the training objective is :mod:`model.losses`).
 
 Schedule (T = 200, beta linear 1e-4 -> 0.02), two conventions, both indexed by t = 0..T:
 
@@ -138,94 +138,15 @@ def ddim_timesteps(T: int, steps: int) -> list[int]:
     return sorted(set(grid), reverse=True)
 
 
-# -- training -------------------------------------------------------------------------------------
-@dataclass
-class Losses:
-    """The training objective and its parts (``total`` carries the gradient)."""
-
-    total: torch.Tensor
-    noise: torch.Tensor
-    negative: torch.Tensor
-    ground: torch.Tensor | None = None
-
-
-def training_loss(
-    net: LGrasp6DNet,
-    schedule: Schedule,
-    points: torch.Tensor,
-    g0: torch.Tensor,
-    text: torch.Tensor,
-    negatives: torch.Tensor,
-    negatives_mask: torch.Tensor,
-    *,
-    generator: torch.Generator | None = None,
-    p_uncond: float = 0.1,
-    weights: tuple[float, float] = (0.9, 0.1),
-    squared: bool = True,
-    context: SceneContext | None = None,
-    token_targets: torch.Tensor | None = None,
-    ground_weight: float = 0.0,
-    token_any: torch.Tensor | None = None,
-) -> Losses:
-    """0.9 * noise MSE + 0.1 * min over the scene's other prompts of ||t~ - t_i||^2.
-
-    ``points`` ``(B, N, 6)``; ``g0`` ``(B, G, 7)`` grasps of the prompted object (G per scene, so the
-    scene encoder runs once per scene); ``text`` ``(B, D)``; ``negatives`` ``(B, M, D)`` the other
-    objects' prompt embeddings with ``negatives_mask`` ``(B, M)`` (True = present). Scenes without
-    negatives add nothing to the negative term. Each grasp draws t in 1..T and drops the prompt
-    with probability ``p_uncond``. ``squared=False`` is the reference code's plain L2 distance.
-    ``context`` replaces encoding ``points`` when the scene encoder is frozen and its tokens cached.
-
-    ``token_targets`` ``(B, n)`` (True where a scene token lies on the prompted object) adds our
-    grounding term, weighted ``ground_weight``: ``-log`` of the attention mass, averaged over the
-    heads, that each prompted query puts on those tokens. It tells the cross-attention directly
-    which tokens the prompt names, a signal the noise loss gives only weakly and slowly; rows with
-    the prompt dropped or no token on the object add nothing. ``token_any`` ``(B, n)`` (tokens on
-    any object) gives the prompt-dropped rows a target too: the prompt-free model grasps *some*
-    object, and negative guidance starts from its prediction.
-    """
-    B, G, _ = g0.shape
-    device = g0.device
-    if context is None:
-        context = net.encode_scene(points, generator=generator)
-    t = torch.randint(1, schedule.T + 1, (B, G), generator=generator, device=_gen_device(generator, device)).to(device)
-    noise = _randn((B, G, GRASP_DIM), generator, device, g0.dtype)
-    keep = (torch.rand((B, G, 1), generator=generator, device=_gen_device(generator, device)) >= p_uncond).to(device)
-    g_t = schedule.q_sample(g0, t, noise)
-    grounded = token_targets is not None and ground_weight > 0
-    out = net.predict_noise(g_t, t, text.unsqueeze(1), context, text_mask=keep.to(text.dtype), with_attention=grounded)
-    eps, attention = out if grounded else (out, None)
-    noise_loss = torch.mean((eps - noise) ** 2)
-    ground_loss = None
-    if grounded:
-        wanted = token_targets.unsqueeze(1).expand(-1, G, -1)  # (B, G, n)
-        if token_any is not None:
-            wanted = torch.where(keep, wanted, token_any.unsqueeze(1))
-        mass = (attention.mean(1) * wanted.to(attention.dtype)).sum(-1)  # (B, G)
-        rows = wanted.any(-1) & (keep.squeeze(-1) | (token_any is not None))
-        ground_loss = -torch.log(mass[rows].clamp_min(1e-6)).mean() if bool(rows.any()) else mass.sum() * 0.0
-
-    predicted = net.negative_embedding(context, text)  # (B, D)
-    dist = (predicted.unsqueeze(1) - negatives).pow(2).sum(-1)  # (B, M)
-    if not squared:
-        dist = dist.clamp_min(1e-12).sqrt()
-    dist = dist.masked_fill(~negatives_mask, float("inf")).amin(1)
-    has = negatives_mask.any(1)
-    negative_loss = dist[has].mean() if bool(has.any()) else predicted.sum() * 0.0
-    total = weights[0] * noise_loss + weights[1] * negative_loss
-    if ground_loss is not None:
-        total = total + ground_weight * ground_loss
-        ground_loss = ground_loss.detach()
-    return Losses(total, noise_loss.detach(), negative_loss.detach(), ground_loss)
-
-
-def _gen_device(generator: torch.Generator | None, device: torch.device) -> torch.device:
+def generator_device(generator: torch.Generator | None, device: torch.device) -> torch.device:
+    """Where random numbers are drawn: the generator's device, so a seed means the same draws on any device."""
     return generator.device if generator is not None else device
 
 
-def _randn(shape, generator: torch.Generator | None, device: torch.device, dtype=torch.float32) -> torch.Tensor:
+def gaussian(shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device,
+             dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """Normal noise drawn on the generator's device (so a seed means the same numbers anywhere)."""
-    return torch.randn(shape, generator=generator, device=_gen_device(generator, device), dtype=dtype).to(device)
+    return torch.randn(shape, generator=generator, device=generator_device(generator, device), dtype=dtype).to(device)
 
 
 # -- sampling -------------------------------------------------------------------------------------
@@ -336,16 +257,16 @@ def sample(
         w,
         eps_clip,
     )
-    g = _randn((n, GRASP_DIM), generator, device)
+    g = gaussian((n, GRASP_DIM), generator, device)
     for i, t in enumerate(times):
         if cancel is not None and cancel.is_set():
             raise Cancelled("sampling cancelled")
         t_next = times[i + 1] if i + 1 < len(times) else 0
         eps = guided(g, t)
         if sampler == "ddpm":
-            g = ddpm_step(schedule, g, eps, t, _randn((n, GRASP_DIM), generator, device) if t > 1 else None)
+            g = ddpm_step(schedule, g, eps, t, gaussian((n, GRASP_DIM), generator, device) if t > 1 else None)
         else:
-            z = _randn((n, GRASP_DIM), generator, device) if eta > 0 and t_next > 0 else None
+            z = gaussian((n, GRASP_DIM), generator, device) if eta > 0 and t_next > 0 else None
             g = ddim_step(schedule, g, eps, t, t_next, eta, z)
         done = i + 1
         if callback is not None and (done % every == 0 or done == len(times)):

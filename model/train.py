@@ -28,7 +28,8 @@ from tqdm import tqdm
 
 from model.atomic import write_atomic
 from model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from model.diffusion import Schedule, training_loss
+from model.diffusion import Schedule
+from model.losses import training_loss
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.network import LGrasp6DNet
