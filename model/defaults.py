@@ -5,3 +5,13 @@ DEFAULT_SAMPLER = "ddim"
 DEFAULT_STEPS = 20  # DDIM steps: quality is flat from 10 on for the shipped checkpoint (MODEL_CARD.md, steps table)
 DEFAULT_W = 0.2  # the paper's negative guidance scale
 DEFAULT_OVERSAMPLE = 4  # K: raw candidates per returned grasp (chosen on the validation folder, MODEL_CARD.md)
+DEFAULT_GUIDANCE = "paper"  # the guidance form a checkpoint without its own choice uses (model.guidance)
+# Each form's default (w, w_neg): its main scale and, where it has one, the separate negative strength.
+# A checkpoint may record its own measured choice (config["sampling"]), which then wins.
+GUIDANCE_SCALES: dict[str, tuple[float, float | None]] = {
+    "paper": (DEFAULT_W, None),
+    "cfg": (1.5, None),
+    "composable": (1.0, 0.5),
+    "perp": (1.0, 0.5),
+    "where": (1.0, None),
+}

@@ -5,7 +5,7 @@ It loads the network (eval mode), its diffusion schedule and the text encoder na
 checkpoint once; each :meth:`Detector.detect` encodes the scene (tokens, attention keys/values)
 and the prompt (``t``, and ``t~`` / the named negatives) once and then runs the sampler.
 
-Defaults (``model.defaults``): DDIM-20, w = 0.2, guidance as the checkpoint records. This is the
+Defaults (``model.defaults``): DDIM-20; guidance on or off, its form and scale as the checkpoint records. This is the
 raw sampler; what front ends call is ``model.pipeline`` (checks, repair, ranking) around it.
 Measured on a 2-core CPU (one torch thread, 64 grasps, NPG; a model trained 200 steps on one
 demo scene, CR on its prompted object, 3 seeds): DDIM-10 CR 0.42 / 0.39 s, DDIM-20 0.41 / 0.44 s,
@@ -29,9 +29,11 @@ noise to [-1, 1]; ``null`` turns it off). With the clamp, a DDIM trajectory whos
 has a coordinate beyond ±1 cannot reach the data; our own checkpoints are trained and measured
 without it (``lgrasp6d train`` writes ``null`` unless ``--eps-clip`` is given).
 
-Default guidance: ``config["sampling"]["npg"]`` (default true) is what ``detect(npg=None)``, the
-viewer's checkbox, the API and ``lgrasp6d sample`` use when not told; a checkpoint records false
-when its plain conditional model measured better on held-out data (``MODEL_CARD.md``).
+Default guidance: ``config["sampling"]`` records what the checkpoint's maker measured best on
+held-out data: ``npg`` (whether ``detect(npg=None)``, the viewer's checkbox, the API and
+``lgrasp6d sample`` guide when not told; only a checkpoint without the key guides by default —
+the shipped one records false) and ``guidance`` / ``w`` / ``w_neg``, the form and scales that
+"NPG on" means for it (:mod:`model.guidance`; default the paper's form at w = 0.2).
 
 Determinism: one CPU ``torch.Generator`` seeded with ``seed`` drives the farthest-point sampling
 start and every sampler draw, so the same seed gives the same grasps (on the same device).
@@ -55,11 +57,12 @@ import torch
 
 from model.checkpoint import CheckpointError, load_checkpoint
 from model.diffusion import Cancelled, NegativeMode, Schedule, ddim_timesteps, sample
-from model.defaults import DEFAULT_N, DEFAULT_STEPS, DEFAULT_W
+from model.defaults import DEFAULT_N, DEFAULT_STEPS
 from model.errors import InputError, first_line
+from model.guidance import GuidanceForm, guidance_form
 from model.evaluator import GraspEvaluator
 from model.grasp import MAX_WIDTH, REPRESENTATIONS, centred_to_poses, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
-from model.network import LGrasp6DNet, SceneContext
+from model.network import LGrasp6DNet, SceneContext, anchor_mode
 from model.pointnet2 import SA1
 from model.text_encoder import DIMS, TextEncoder, default_cache_dir, get_text_encoder
 
@@ -206,6 +209,7 @@ class Detector:
         representation: str = "se3",
         eps_clip: float | None = 1.0,
         default_npg: bool = True,
+        default_form: GuidanceForm | None = None,
         evaluator: GraspEvaluator | None = None,
     ) -> None:
         if width_convention not in WIDTH_CONVENTIONS:
@@ -224,6 +228,7 @@ class Detector:
         self.representation = representation
         self.eps_clip = eps_clip
         self.default_npg = default_npg  # what detect(npg=None) uses: the checkpoint's measured choice
+        self.default_form = default_form or guidance_form()  # what "NPG on" means for this checkpoint
         self.evaluator = evaluator  # the learned grasp evaluator the checkpoint carries, if any
         if evaluator is not None:
             evaluator.net.to(self.device)
@@ -246,7 +251,11 @@ class Detector:
         payload = load_checkpoint(path, text_encoder=None if text_encoder is None else text_encoder.name)
         name = payload["text_encoder"]
         dim, T, schedule_name, width = _check_config(path, payload["config"], name)
-        local, anchor = (bool(payload["config"].get(k, False)) for k in ("local_tokens", "anchor"))
+        local = bool(payload["config"].get("local_tokens", False))
+        try:
+            anchor = anchor_mode(payload["config"].get("anchor"))
+        except InputError as exc:
+            raise CheckpointError(f"{path}: {exc}") from None
         if anchor and (not local or payload["config"].get("representation") != "centred"):
             raise CheckpointError(f"{path}: an anchored checkpoint must have local tokens and the centred representation")
         net = LGrasp6DNet(dim, local_tokens=local, anchor=anchor)
@@ -270,6 +279,10 @@ class Detector:
         default_npg = sampling.get("npg", True) if isinstance(sampling, dict) else True
         if not isinstance(default_npg, bool):
             raise CheckpointError(f"{path}: sampling.npg must be true or false, got {default_npg!r}")
+        try:
+            form = guidance_form(sampling.get("guidance"), sampling.get("w"), sampling.get("w_neg"))
+        except (InputError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"{path}: sampling's guidance does not apply ({first_line(exc)})") from None
         evaluator = None
         if payload.get("evaluator") is not None:
             try:
@@ -280,11 +293,22 @@ class Detector:
                 raise CheckpointError(f"{path}: its grasp evaluator is {evaluator.net.config.text_dim}-D, the model {dim}-D")
         return cls(net, schedule, text_encoder, width_convention=width, device=dev, checkpoint=str(path),
                    representation=representation, eps_clip=None if eps_clip is None else float(eps_clip),
-                   default_npg=default_npg, evaluator=evaluator)
+                   default_npg=default_npg, default_form=form, evaluator=evaluator)
 
     def guidance(self, npg: bool | None) -> bool:
         """Whether a request uses negative guidance: ``npg`` when given, else the checkpoint's default."""
         return self.default_npg if npg is None else bool(npg)
+
+    def form(self, name: str | None = None, w: float | None = None, w_neg: float | None = None) -> GuidanceForm:
+        """The guidance form a request means: the checkpoint's form and scales for what it leaves out.
+
+        A request naming another form gets that form's own default scales (a ``w`` for ``paper``
+        means nothing for ``cfg``).
+        """
+        d = self.default_form
+        if name is None or name == d.name:
+            return guidance_form(d.name, d.w if w is None else w, d.w_neg if w_neg is None else w_neg)
+        return guidance_form(name, w, w_neg)
 
     # -- conversions ------------------------------------------------------------------------------
     def _to_grasps(self, g: torch.Tensor, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -350,8 +374,10 @@ class Detector:
         n: int = DEFAULT_N,
         sampler: Literal["ddpm", "ddim"] = "ddim",
         steps: int | None = None,
-        w: float = DEFAULT_W,
+        w: float | None = None,
         npg: bool | None = None,
+        guidance: str | None = None,
+        w_neg: float | None = None,
         negatives: Sequence[str] = (),
         negative_mode: NegativeMode = "learned",
         seed: int = 0,
@@ -362,9 +388,11 @@ class Detector:
     ) -> Detection:
         """Detect ``n`` grasps of the object ``prompt`` names in ``points`` ``(N, 6)`` (xyz m, rgb 0..1).
 
-        ``steps``: DDIM 1..T (default :data:`DEFAULT_DDIM_STEPS`), DDPM only T. ``negatives``
-        are prompts *not* to grasp, used by ``negative_mode`` ``"user"`` (instead of the learned
-        ``t~``) or ``"both"`` (averaged with it); see :mod:`model.diffusion`. ``callback``
+        ``steps``: DDIM 1..T (default :data:`DEFAULT_DDIM_STEPS`), DDPM only T. ``guidance`` names
+        the form (:mod:`model.guidance`) and ``w`` / ``w_neg`` its scales, each defaulting to the
+        checkpoint's (:meth:`form`). ``negatives`` are prompts *not* to grasp, used by
+        ``negative_mode`` ``"user"`` (instead of the learned ``t~``) or ``"both"`` (beside it), one
+        branch each; see :mod:`model.diffusion`. ``callback``
         receives a :class:`Progress` every ``every`` steps (and after the last); returning False
         or setting ``cancel`` raises :class:`~model.diffusion.Cancelled`. ``scene``: an encoding
         of these points with this seed from :meth:`encode_scene` (any other is ignored), so a
@@ -375,8 +403,13 @@ class Detector:
         total_steps = self.check_request(prompt, n, sampler, steps, every)
         steps = None if sampler == "ddpm" else total_steps
         pts = _check_points(points)
-        if isinstance(w, bool) or not isinstance(w, (int, float, np.floating)) or not math.isfinite(w):
-            raise InputError(f"guidance scale w must be a finite number, got {w!r}")
+        for name, value in (("guidance scale w", w), ("negative strength w_neg", w_neg)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float, np.floating))
+                                      or not math.isfinite(value)):
+                raise InputError(f"{name} must be a finite number, got {value!r}")
+        form = self.form(guidance, w, w_neg)
+        if npg and form.edits_attention and not self.net.anchor:
+            raise InputError(f"guidance form {form.name!r} acts on the anchor; this checkpoint has none")
         negatives = list(negatives)
         if any(not isinstance(p, str) or not p.strip() for p in negatives):
             raise InputError("a negative prompt is empty")
@@ -420,7 +453,7 @@ class Detector:
                 int(n),
                 sampler=sampler,
                 steps=steps,
-                w=float(w),
+                form=form,
                 npg=npg,
                 negative_mode=negative_mode,
                 user_negatives=users,

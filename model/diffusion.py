@@ -13,17 +13,20 @@ Training draws t uniformly in 1..T. Sampling runs from t = T down to 1 (DDPM: al
 sigma_t = sqrt(beta_t) and no noise at t = 1, as the reference; DDIM: any subset of 1..T ending
 at 1, eta = 0 by default, whose last step lands on alpha_bar = 1, the clean grasp).
 
-Guidance, three branches as one batch: eps~ = eps(g, S, 0) + w (eps(g, S, t) - eps(g, S, n)),
-where the "empty" branch is the prompt multiplied by a zero mask (as the reference trains it) and
-``n`` is the negative embedding chosen by ``negative_mode``:
+Guidance: the branches as one batch — the prompt dropped (the prompt times a zero mask, as the
+reference trains it), the prompt, and one branch per negative — combined by a guidance form
+(:mod:`model.guidance`; ``paper`` is the paper's ``eps(0) + w (eps(t) - eps(t~))``). The negatives,
+chosen by ``negative_mode``:
 
-* ``"learned"``: n = t~ = negative_net(mean(tokens) - t), the paper's learned negative prompt;
-* ``"user"``: n = mean_j u_j over the user-named negatives' embeddings u_1..u_k;
-* ``"both"``: n = (t~ + sum_j u_j) / (k + 1), the mean of the learned and the named ones.
+* ``"learned"``: t~ = negative_net(mean(tokens) - t), the paper's learned negative prompt;
+* ``"user"``: the user-named negatives' embeddings u_1..u_k, one branch each;
+* ``"both"``: t~ and u_1..u_k.
 
-Averaging embeddings keeps the cost of a step independent of k. ``npg=False`` is the plain
-conditional model eps(g, S, t). Like the reference, the guided eps is clamped to [-1, 1]
-(``eps_clip``; ``None`` turns it off); the grasp itself is never clipped.
+Each named negative costs one more branch of n grasps per step; combining branch *outputs*
+keeps every branch an input the model was trained on (an average of embeddings is not).
+``npg=False`` is the plain conditional model eps(g, S, t). ``eps_clip`` clamps the guided noise
+to [-eps_clip, eps_clip] (the reference sampler's 1.0; ``None``, the default, turns it off, as
+our checkpoints are trained and measured); the grasp itself is never clipped.
 """
 
 from __future__ import annotations
@@ -35,8 +38,8 @@ from typing import Literal
 
 import torch
 
-from model.defaults import DEFAULT_W
 from model.errors import InputError, LGrasp6DError
+from model.guidance import GuidanceForm, combine, negated_attention
 from model.network import GRASP_DIM, LGrasp6DNet, SceneContext
 
 Convention = Literal["paper", "reference"]
@@ -155,7 +158,8 @@ class Guidance:
     """The embeddings a guided sampler conditions on, computed once per scene-prompt pair."""
 
     text: torch.Tensor  # (D,)
-    negative: torch.Tensor | None  # (D,), None without NPG
+    negatives: torch.Tensor | None  # (k, D): one branch each; None without NPG
+    learned: torch.Tensor | None = None  # (D,): the learned t~ when it is among the negatives (reports)
 
 
 def guidance_embeddings(
@@ -176,33 +180,53 @@ def guidance_embeddings(
     users = None if user_negatives is None else user_negatives.reshape(-1, text.shape[0]).to(text)
     if negative_mode != "learned" and (users is None or users.shape[0] == 0):
         raise InputError(f"negative mode {negative_mode!r} needs at least one named negative")
-    parts = []
+    parts, learned = [], None
     if negative_mode in ("learned", "both"):
-        parts.append(net.negative_embedding(context, text.unsqueeze(0)))
+        learned = net.negative_embedding(context, text.unsqueeze(0))
+        parts.append(learned)
     if negative_mode in ("user", "both"):
         parts.append(users)
-    return Guidance(text, torch.cat(parts).mean(0))
+    return Guidance(text, torch.cat(parts), None if learned is None else learned[0])
 
 
 class GuidedEps:
-    """eps~ for one scene: the three guidance branches as one batch of 3n (or n without NPG)."""
+    """The guided noise for one scene: every branch in one batch, combined by the guidance form."""
 
-    def __init__(self, net: LGrasp6DNet, context: SceneContext, guidance: Guidance, w: float, eps_clip: float | None):
-        self.net, self.context, self.w, self.eps_clip = net, context, w, eps_clip
-        if guidance.negative is None:
-            self.texts = guidance.text.view(1, 1, -1)
-        else:  # branch 0: prompt x 0 mask (unconditional), 1: prompt, 2: negative
-            self.texts = torch.stack([guidance.text * 0, guidance.text, guidance.negative]).unsqueeze(1)
+    def __init__(self, net: LGrasp6DNet, context: SceneContext, guidance: Guidance, form: GuidanceForm,
+                 eps_clip: float | None = None):
+        self.net, self.context, self.form, self.eps_clip = net, context, form, eps_clip
+        if form.edits_attention and guidance.negatives is not None and not net.anchor:
+            raise InputError(f"guidance form {form.name!r} acts on the anchor: this checkpoint has none")
+        text = guidance.text.view(1, -1)
+        if guidance.negatives is None:
+            self.texts, self.k = text, 0
+        else:  # rows: [prompt dropped (x 0)], prompt, negative_1..k
+            self.k = guidance.negatives.shape[0]
+            rows = [text * 0] if form.needs_null else []
+            self.texts = torch.cat(rows + [text, guidance.negatives.to(text)])
 
     def __call__(self, g: torch.Tensor, t: int) -> torch.Tensor:
         n = g.shape[0]
         branches = self.texts.shape[0]
-        text = self.texts.expand(branches, n, -1).reshape(1, branches * n, -1)
-        eps = self.net.predict_noise(g.repeat(branches, 1).unsqueeze(0), t, text, self.context)[0]
-        if branches == 3:
-            e_uncond, e_text, e_neg = eps.split(n)
-            eps = e_uncond + self.w * (e_text - e_neg)
+        text = self.texts.unsqueeze(1).expand(branches, n, -1).reshape(1, branches * n, -1)
+        g_all = g.repeat(branches, 1).unsqueeze(0)
+        if self.k and self.form.edits_attention:
+            eps = self._where(g_all, t, text, n)
+        else:
+            eps = self.net.predict_noise(g_all, t, text, self.context)[0]
+            if self.k:
+                parts = eps.split(n)
+                e0 = parts[0] if self.form.needs_null else None
+                et = parts[1 if self.form.needs_null else 0]
+                eps = combine(self.form, e0, et, torch.stack(parts[-self.k:]))
         return eps.clamp(-self.eps_clip, self.eps_clip) if self.eps_clip is not None else eps
+
+    def _where(self, g_all: torch.Tensor, t: int, text: torch.Tensor, n: int) -> torch.Tensor:
+        residual, pi = self.net.predict_parts(g_all, t, text, self.context)
+        a = pi[0].split(n)  # (n, tokens) per branch: prompt dropped, prompt, negatives
+        pi_t = negated_attention(self.form, a[0], a[1], torch.stack(a[2:]))
+        g = g_all[:, :n]
+        return self.net.anchor_noise(residual[:, n:2 * n], g, t, pi_t.unsqueeze(0), self.context)[0]
 
 
 @torch.no_grad()
@@ -215,12 +239,12 @@ def sample(
     *,
     sampler: Literal["ddpm", "ddim"] = "ddpm",
     steps: int | None = None,
-    w: float = DEFAULT_W,
+    form: GuidanceForm | None = None,
     npg: bool = True,
     negative_mode: NegativeMode = "learned",
     user_negatives: torch.Tensor | None = None,
     eta: float = 0.0,
-    eps_clip: float | None = 1.0,
+    eps_clip: float | None = None,
     generator: torch.Generator | None = None,
     callback: StepCallback | None = None,
     every: int = 1,
@@ -229,7 +253,8 @@ def sample(
     """Sample ``n`` grasp vectors ``(n, 7)`` for one scene (``context`` from ``net.encode_scene``).
 
     ``sampler="ddpm"`` runs all T steps (``steps`` must be None or T); ``"ddim"`` runs ``steps``
-    (default 50) evenly spaced ones. ``generator`` fixes every random draw: the same seed gives the
+    (default 50) evenly spaced ones. ``form`` combines the branches (default: ``paper`` at
+    :data:`~model.defaults.DEFAULT_W`; :mod:`model.guidance`). ``generator`` fixes every random draw: the same seed gives the
     same grasps. ``callback(i, t, g)`` is called after every ``every``-th step (and the last) with
     the step count done, the diffusion step reached and the current grasps; returning False, or
     setting ``cancel``, raises :class:`Cancelled`.
@@ -254,7 +279,7 @@ def sample(
         net,
         context,
         guidance_embeddings(net, context, text.to(device), npg=npg, negative_mode=negative_mode, user_negatives=user_negatives),
-        w,
+        form if form is not None else GuidanceForm(),
         eps_clip,
     )
     g = gaussian((n, GRASP_DIM), generator, device)

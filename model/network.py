@@ -17,10 +17,14 @@ the ``noise_predictor.`` prefix; 384 for MiniLM):
   ``sa1``/``sa2`` features, colour and position, :class:`~model.pointnet2.PointNet2Encoder`),
   added to the token. The last layer starts at zero, so a network without it is the same network.
 * ``anchor`` (our addition; needs ``local_tokens`` and the schedule, :meth:`LGrasp6DNet.set_schedule`):
-  the grasp-centre part of the predicted noise is the exact noise predictor of a Gaussian prior
-  N(p, ANCHOR_SPREAD^2) around ``p``, the attention-weighted position of the tokens the query
-  attends to, plus ``final_net``'s output as a residual. The network then has to *find* the
-  object (attention), not also learn to turn a position into noise at every step.
+  the grasp-centre part of the predicted noise is the exact posterior-mean noise of a prior built
+  from the attention ``pi`` (averaged over heads) and the token positions ``p_k``, plus
+  ``final_net``'s output as a residual. The network then has to *find* the object (attention),
+  not also learn to turn a position into noise at every step. Two priors (``ANCHOR_MODES``):
+  ``"mean"``, N(sum_k pi_k p_k, s^2) — when attention splits between two objects the grasps aim
+  between them, and on a bowl the mean of the rim is its empty centre; ``"mixture"``,
+  sum_k pi_k N(p_k, s^2) — each grasp commits to one token, so every branch, the prompt-free one
+  included, is multi-modal. ``s`` is ``ANCHOR_SPREAD``.
 
 The scene is encoded once (:meth:`LGrasp6DNet.encode_scene`) into a :class:`SceneContext` that also
 holds the attention keys and values, projected once with the packed ``in_proj`` weights of the
@@ -45,6 +49,7 @@ TIME_DIM = 64
 HEADS = 4
 CENTRE = slice(3, 6)  # the grasp-centre coordinates of the centred representation
 ANCHOR_SPREAD = 0.2  # prior std of a grasp centre around its anchor, centred units (5x metres): 4 cm
+ANCHOR_MODES = ("mean", "mixture")
 
 
 class SinusoidalTimeEmbedding(nn.Module):
@@ -102,13 +107,13 @@ class SceneContext:
 class LGrasp6DNet(nn.Module):
     """The denoising network eps(g_t, S, t, step) and the negative prompt head t~(S, t)."""
 
-    def __init__(self, dim: int = 384, heads: int = HEADS, local_tokens: bool = False, anchor: bool = False) -> None:
+    def __init__(self, dim: int = 384, heads: int = HEADS, local_tokens: bool = False, anchor: bool | str | None = None) -> None:
         super().__init__()
         if dim % heads:
             raise InputError(f"width {dim} is not divisible by {heads} attention heads")
-        if anchor and not local_tokens:
+        self.anchor = anchor_mode(anchor)
+        if self.anchor and not local_tokens:
             raise InputError("anchor needs local_tokens (the token positions)")
-        self.anchor = anchor
         self.register_buffer("alpha_bars", None, persistent=False)
         self.dim = dim
         self.heads = heads
@@ -214,31 +219,69 @@ class LGrasp6DNet(nn.Module):
         1 keep / 0 drop) multiplies it, as the reference drops the prompt. ``with_attention`` also
         returns the cross-attention weights ``(B, heads, G, n)``.
         """
-        if g_t.dim() != 3 or g_t.shape[0] != context.batch or g_t.shape[-1] != GRASP_DIM:
-            raise InputError(f"grasps must be (B={context.batch}, G, 7), got {tuple(g_t.shape)}")
+        step = self._steps(g_t, step, context)
         if text_mask is not None:
             text = text * text_mask
-        step = torch.as_tensor(step, device=g_t.device).expand(g_t.shape[:-1])
         q = self.query(g_t, step, text)
         if not (with_attention or self.anchor):
             return self.final_net(self.attend(q, context) + q)
         out, weights = self.attend(q, context, with_weights=True)
         eps = self.final_net(out + q)
         if self.anchor:
-            eps = self._anchored(eps, g_t, step, weights, context)
+            eps = self.anchor_noise(eps, g_t, step, weights.mean(1), context)
         return (eps, weights) if with_attention else eps
 
-    def _anchored(self, eps: torch.Tensor, g_t: torch.Tensor, step: torch.Tensor, weights: torch.Tensor,
-                  context: SceneContext) -> torch.Tensor:
-        """Add to the centre coordinates the noise predictor of N(p, s^2), ``p`` the attended token position.
+    def predict_parts(
+        self, g_t: torch.Tensor, step: torch.Tensor, text: torch.Tensor, context: SceneContext
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The un-anchored noise ``(B, G, 7)`` and the head-averaged attention ``(B, G, n)``.
 
-        For data N(p, s^2) the posterior-mean noise is ``sqrt(1-ab) (g_t - sqrt(ab) p) / (ab s^2 + 1 - ab)``.
+        For guidance that edits *where* to grasp before the anchor turns it into noise
+        (:meth:`anchor_noise`); ``predict_noise`` is ``anchor_noise(*predict_parts(...))``.
+        """
+        step = self._steps(g_t, step, context)
+        q = self.query(g_t, step, text)
+        out, weights = self.attend(q, context, with_weights=True)
+        return self.final_net(out + q), weights.mean(1)
+
+    def _steps(self, g_t: torch.Tensor, step: torch.Tensor, context: SceneContext) -> torch.Tensor:
+        if g_t.dim() != 3 or g_t.shape[0] != context.batch or g_t.shape[-1] != GRASP_DIM:
+            raise InputError(f"grasps must be (B={context.batch}, G, 7), got {tuple(g_t.shape)}")
+        return torch.as_tensor(step, device=g_t.device).expand(g_t.shape[:-1])
+
+    def anchor_noise(self, eps: torch.Tensor, g_t: torch.Tensor, step: torch.Tensor, pi: torch.Tensor,
+                     context: SceneContext) -> torch.Tensor:
+        """Add to the centre coordinates the posterior-mean noise of the prior that attention ``pi`` ``(B, G, n)`` puts on the tokens.
+
+        With ``x = sqrt(ab) x0 + sqrt(1 - ab) e`` and ``v = ab s^2 + 1 - ab``, the posterior-mean noise
+        is ``sqrt(1 - ab) (x - sqrt(ab) m) / v``: ``m = sum_k pi_k p_k`` for the ``"mean"`` prior, and
+        for the ``"mixture"`` prior ``m = sum_k r_k p_k`` with responsibilities
+        ``r_k ∝ pi_k exp(-|x - sqrt(ab) p_k|^2 / 2v)`` (the same ``v`` for every component).
         """
         if self.alpha_bars is None:
             raise InputError("an anchored network needs its schedule: call set_schedule(schedule.alpha_bars)")
         if context.positions is None:
             raise InputError("an anchored network needs the tokens' positions (local descriptions)")
-        anchor = weights.mean(1) @ context.positions  # (B, G, 3)
-        ab = self.alpha_bars[step.long()].unsqueeze(-1)
-        prior = (1 - ab).sqrt() * (g_t[..., CENTRE] - ab.sqrt() * anchor) / (ab * ANCHOR_SPREAD**2 + 1 - ab)
+        step = torch.as_tensor(step, device=g_t.device).expand(g_t.shape[:-1])
+        ab = self.alpha_bars[step.long()].unsqueeze(-1)  # (B, G, 1)
+        var = ab * ANCHOR_SPREAD**2 + 1 - ab
+        x = g_t[..., CENTRE]
+        if self.anchor == "mixture":
+            offsets = x.unsqueeze(-2) - ab.sqrt().unsqueeze(-1) * context.positions.unsqueeze(1)  # (B, G, n, 3)
+            logits = torch.log(pi.clamp_min(1e-12)) - offsets.pow(2).sum(-1) / (2 * var)
+            anchor = torch.softmax(logits, -1) @ context.positions  # (B, G, 3)
+        else:
+            anchor = pi @ context.positions
+        prior = (1 - ab).sqrt() * (x - ab.sqrt() * anchor) / var
         return torch.cat([eps[..., :3], eps[..., CENTRE] + prior, eps[..., 6:]], -1)
+
+
+def anchor_mode(anchor: bool | str | None) -> str | None:
+    """A checkpoint's ``anchor`` setting as a mode: ``true`` (older checkpoints) is ``"mean"``, false/None none."""
+    if anchor is None or anchor is False:
+        return None
+    if anchor is True:
+        return "mean"
+    if anchor not in ANCHOR_MODES:
+        raise InputError(f"unknown anchor {anchor!r} ({', '.join(ANCHOR_MODES)}, true or false)")
+    return anchor

@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-import torch
 
 from model.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points, _digest
 from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W  # noqa: F401 (DEFAULT_STEPS: see steps)

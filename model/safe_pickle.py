@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from model.errors import DatasetError, UnsafePickleError
+from model.errors import UnsafePickleError
 
 _RECONSTRUCT = np.ndarray.__reduce__(np.zeros(1))[0]
 _SCALAR = np.float64(0).__reduce__()[0]

@@ -91,7 +91,7 @@ class TrainConfig:
     ground_weight: float = 0.0
     eps_clip: float | None = None
     token_cache: str | None = None
-    anchor: bool = False
+    anchor: str | None = None  # None, "mean" or "mixture" (model.network.ANCHOR_MODES)
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:

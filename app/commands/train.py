@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from model.network import ANCHOR_MODES
 from model.train import TrainConfig, train
 
 
@@ -38,9 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--local-tokens", action="store_true",
                         help="add each scene token's local description (sa1/sa2 features, colour, position at its "
                              "centroid) to the token: our addition, see MODEL_CARD.md")
-    parser.add_argument("--anchor", action="store_true",
-                        help="predict grasp centres around the attended tokens' position (needs --local-tokens, "
-                             "--representation centred): our addition, see MODEL_CARD.md")
+    parser.add_argument("--anchor", nargs="?", const="mean", choices=ANCHOR_MODES, default=None,
+                        help="predict grasp centres around the attended tokens (needs --local-tokens, --representation "
+                             "centred): 'mean' (the default of a bare --anchor) aims at their attention-weighted mean, "
+                             "'mixture' commits each grasp to one token; our addition, see MODEL_CARD.md")
     parser.add_argument("--init", metavar="CKPT", default=None,
                         help="start a new run from CKPT's weights (tensors that fit; new modules start fresh)")
     parser.add_argument("--ground-weight", type=float, default=d.ground_weight,

@@ -19,6 +19,7 @@ from model.diffusion import (
     sample,
 )
 from model.errors import InputError, LGrasp6DError
+from model.guidance import guidance_form
 from model.network import LGrasp6DNet, SceneContext
 
 MU, SD = 0.3, 0.5  # the analytic data distribution N(MU, SD^2 I)
@@ -171,27 +172,39 @@ def test_guidance_combination_is_one_batch():
     net = LinearNet()
     text, neg = torch.randn(8), torch.randn(8)
     g = torch.randn(64, 7)
-    eps = GuidedEps(net, dummy_context(), Guidance(text, neg), 0.2, None)(g, 30)
+    eps = GuidedEps(net, dummy_context(), Guidance(text, neg.view(1, -1)), guidance_form("paper", 0.2))(g, 30)
     want = 0.1 * g + 0.2 * ((text[:7] + 0.1 * g) - (neg[:7] + 0.1 * g))  # eps(0) + w (eps(t) - eps(n))
     torch.testing.assert_close(eps, want)
     assert net.calls == [(1, 192, 7)]
     net.calls.clear()
-    plain = GuidedEps(net, dummy_context(), Guidance(text, None), 0.2, None)(g, 30)
+    plain = GuidedEps(net, dummy_context(), Guidance(text, None), guidance_form())(g, 30)
     torch.testing.assert_close(plain, text[:7] + 0.1 * g)
     assert net.calls == [(1, 64, 7)]
-    clipped = GuidedEps(net, dummy_context(), Guidance(text * 10, None), 0.2, 1.0)(g, 30)
+    clipped = GuidedEps(net, dummy_context(), Guidance(text * 10, None), guidance_form(), 1.0)(g, 30)
     assert clipped.abs().max() <= 1.0 and clipped.abs().max() == 1.0
+
+
+def test_each_negative_is_its_own_branch():
+    net = LinearNet()
+    text, users = torch.randn(8), torch.randn(3, 8)
+    g = torch.randn(16, 7)
+    eps = GuidedEps(net, dummy_context(), Guidance(text, users), guidance_form("paper", 0.5))(g, 30)
+    assert net.calls == [(1, 16 * 5, 7)], "prompt dropped, prompt and three negatives in one batch"
+    branch = lambda e: e[:7] + 0.1 * g  # noqa: E731  LinearNet's eps for an embedding
+    want = 0.1 * g + 0.5 * (branch(text) - torch.stack([branch(u) for u in users]).mean(0))
+    torch.testing.assert_close(eps, want)
 
 
 def test_negative_modes():
     net, ctx = LinearNet(), dummy_context()
     text, users = torch.randn(8), torch.randn(3, 8)
     learned = torch.full((8,), 0.25)
-    assert guidance_embeddings(net, ctx, text, npg=False).negative is None
-    torch.testing.assert_close(guidance_embeddings(net, ctx, text).negative, learned)
-    torch.testing.assert_close(guidance_embeddings(net, ctx, text, negative_mode="user", user_negatives=users).negative, users.mean(0))
-    both = guidance_embeddings(net, ctx, text, negative_mode="both", user_negatives=users).negative
-    torch.testing.assert_close(both, (learned + users.sum(0)) / 4)
+    assert guidance_embeddings(net, ctx, text, npg=False).negatives is None
+    torch.testing.assert_close(guidance_embeddings(net, ctx, text).negatives, learned.view(1, -1))
+    torch.testing.assert_close(guidance_embeddings(net, ctx, text, negative_mode="user", user_negatives=users).negatives, users)
+    both = guidance_embeddings(net, ctx, text, negative_mode="both", user_negatives=users)
+    torch.testing.assert_close(both.negatives, torch.cat([learned.view(1, -1), users]))
+    torch.testing.assert_close(both.learned, learned)
     with pytest.raises(InputError):
         guidance_embeddings(net, ctx, text, negative_mode="user")
     with pytest.raises(InputError):

@@ -1,0 +1,139 @@
+"""Guidance forms and the anchors: neutral settings are the conditional model, the paper's form is
+today's sampler to the bit, Perp-Neg keeps a shared direction, and the mixture anchor samples its mixture."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from model.diffusion import Guidance, GuidedEps, Schedule, sample
+from model.errors import InputError
+from model.guidance import FORMS, NEUTRAL, combine, guidance_form
+from model.network import ANCHOR_SPREAD, CENTRE, LGrasp6DNet, SceneContext
+
+REPO = Path(__file__).resolve().parents[2]
+GOLDEN = Path(__file__).parent / "data" / "paper_guidance_golden.npz"
+
+
+def _net(anchor: str | None = "mean", dim: int = 32) -> tuple[LGrasp6DNet, SceneContext]:
+    torch.manual_seed(0)
+    net = LGrasp6DNet(dim, local_tokens=anchor is not None, anchor=anchor).eval()
+    net.set_schedule(Schedule.linear().alpha_bars)
+    tokens = torch.randn(1, 16, dim)
+    ctx = net.context_from_tokens(tokens, torch.randn(1, 16, 422) if anchor else None)
+    return net, ctx
+
+
+@pytest.mark.parametrize("name", sorted(NEUTRAL))
+def test_each_form_at_its_neutral_setting_is_the_conditional_model(name):
+    net, ctx = _net()
+    text, neg = torch.randn(32), torch.randn(2, 32)
+    g = torch.randn(24, 7)
+    w, w_neg = NEUTRAL[name]
+    with torch.no_grad():
+        guided = GuidedEps(net, ctx, Guidance(text, neg), guidance_form(name, w, w_neg))(g, 57)
+        plain = GuidedEps(net, ctx, Guidance(text, None), guidance_form(name))(g, 57)
+    torch.testing.assert_close(guided, plain, rtol=0, atol=1e-5)
+
+
+def test_the_paper_form_at_w_1_against_the_prompt_free_branch_is_the_conditional_model():
+    net, ctx = _net()
+    text = torch.randn(32)
+    g = torch.randn(24, 7)
+    with torch.no_grad():
+        guided = GuidedEps(net, ctx, Guidance(text, torch.zeros(1, 32)), guidance_form("paper", 1.0))(g, 57)
+        plain = GuidedEps(net, ctx, Guidance(text, None), guidance_form())(g, 57)
+    torch.testing.assert_close(guided, plain, rtol=0, atol=1e-5)
+
+
+def test_perp_neg_removes_only_the_part_of_the_negative_orthogonal_to_the_prompt():
+    e0, pos, side = torch.zeros(5, 7), torch.randn(5, 7), torch.randn(5, 7)
+    side -= (side * pos).sum(-1, keepdim=True) / pos.pow(2).sum(-1, keepdim=True) * pos  # orthogonal to pos
+    form = guidance_form("perp", 1.0, 1.0)
+    shared = combine(form, e0, pos, (0.7 * pos).unsqueeze(0))  # "green bowl" against "red bowl": same direction
+    torch.testing.assert_close(shared, pos)
+    torch.testing.assert_close(combine(form, e0, pos, (0.7 * pos + side).unsqueeze(0)), pos - side)
+    composable = combine(guidance_form("composable", 1.0, 1.0), e0, pos, (0.7 * pos).unsqueeze(0))
+    torch.testing.assert_close(composable, 0.3 * pos), "composable negation also removes the shared part"
+
+
+def test_where_form_avoids_the_tokens_the_negative_attends_to():
+    """With uniform prompted attention and a negative looking only at token 0, token 0 loses the prior."""
+    from model.guidance import negated_attention
+
+    a0 = torch.full((1, 4), 0.25)
+    at = torch.full((1, 4), 0.25)
+    an = torch.tensor([[[0.97, 0.01, 0.01, 0.01]]])
+    pi = negated_attention(guidance_form("where", 1.0), a0, at, an)
+    assert pi[0, 0] < 0.01 and torch.allclose(pi[0, 1:], pi[0, 1:].mean().expand(3))
+    torch.testing.assert_close(negated_attention(guidance_form("where", 0.0), a0, at, an), at)
+
+
+def test_guidance_form_checks_its_settings():
+    assert set(FORMS) == {"paper", "cfg", "composable", "perp", "where"}
+    assert guidance_form("composable").w_neg is not None and guidance_form("cfg").w_neg is None
+    for bad in (dict(name="wild"), dict(name="cfg", w_neg=1.0), dict(name="paper", w=float("nan"))):
+        with pytest.raises(InputError):
+            guidance_form(**bad)
+
+
+def test_the_where_form_needs_an_anchored_network():
+    net, ctx = _net(anchor=None)
+    with pytest.raises(InputError, match="anchor"):
+        GuidedEps(net, ctx, Guidance(torch.randn(32), torch.randn(1, 32)), guidance_form("where"))
+
+
+@pytest.mark.skipif(not (REPO / "checkpoints" / "lgrasp6d-minilm.pt").is_file(), reason="the shipped checkpoint is not in this checkout")
+def test_the_paper_form_reproduces_the_sampler_before_guidance_forms():
+    """Grasps from the commit before this change (e08a620), same checkpoint, scene, prompt and seed."""
+    from app.scene_sources import open_source
+    from model.detector import Detector
+
+    golden = np.load(GOLDEN)
+    det = Detector.from_checkpoint(REPO / "checkpoints" / "lgrasp6d-minilm.pt", device="cpu")
+    assert det.default_form.name == "paper" and det.default_form.w == 0.2
+    scene = open_source(REPO / "scenes").load("synth-0-000000")
+    assert str(golden["prompt"]) == scene.prompts[0]
+    for npg in (True, False):
+        got = det.detect(scene.points, scene.prompts[0], n=16, steps=10, seed=3, npg=npg, guidance="paper").vectors
+        # bit for bit on the machine that made the file; 1e-6 allows another CPU's float kernels
+        np.testing.assert_allclose(got, golden[f"vectors_npg{int(npg)}"], rtol=0, atol=1e-6)
+
+
+def _mixture_context(positions: torch.Tensor, dim: int = 32) -> SceneContext:
+    """Tokens at ``positions`` with zero keys: every query attends uniformly (pi_k = 1/n per token)."""
+    n = positions.shape[0]
+    tokens = torch.randn(1, n, dim)
+    heads = 4
+    zeros = torch.zeros(1, heads, n, dim // heads)
+    return SceneContext(tokens, zeros, zeros.clone(), tokens.mean(1), positions.unsqueeze(0))
+
+
+def test_the_mixture_anchor_with_zero_residual_samples_the_mixture():
+    torch.manual_seed(0)
+    s = Schedule.linear()
+    net = LGrasp6DNet(32, local_tokens=True, anchor="mixture").eval()
+    net.set_schedule(s.alpha_bars)
+    torch.nn.init.zeros_(net.final_net[3].weight)
+    torch.nn.init.zeros_(net.final_net[3].bias)
+    A, B, C = [-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.5, 0.0]
+    ctx = _mixture_context(torch.tensor([A, A, B, C]))  # weights 1/2, 1/4, 1/4
+    n = 2000
+    g = sample(net, s, ctx, torch.zeros(32), n, sampler="ddpm", npg=False, generator=torch.Generator().manual_seed(1))
+    centres = g[:, CENTRE]
+    means = torch.tensor([A, B, C])
+    which = torch.cdist(centres, means).argmin(1)
+    fractions = torch.bincount(which, minlength=3).float() / n
+    torch.testing.assert_close(fractions, torch.tensor([0.5, 0.25, 0.25]), rtol=0, atol=0.045)  # 4 sigma at n = 2000
+    for k in range(3):
+        mine = centres[which == k]
+        torch.testing.assert_close(mine.mean(0), means[k], rtol=0, atol=0.03)
+        torch.testing.assert_close(mine.std(0), torch.full((3,), ANCHOR_SPREAD), rtol=0.1, atol=0)
+
+    net.anchor = "mean"  # the unimodal prior aims every grasp at the weighted mean, between the objects
+    g = sample(net, s, ctx, torch.zeros(32), 500, sampler="ddpm", npg=False, generator=torch.Generator().manual_seed(1))
+    torch.testing.assert_close(g[:, CENTRE].mean(0), 0.5 * means[0] + 0.25 * (means[1] + means[2]), rtol=0, atol=0.03)
+    assert torch.cdist(g[:, CENTRE], means).min(1).values.median() > 0.4, "no grasp lands on a token under the mean prior"
