@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -58,3 +59,30 @@ def test_robot_client_gets_the_best_grasp_from_the_service():
         assert bad.returncode != 0 and "404" in bad.stderr
     finally:
         server.stop()
+
+
+def test_view_rgbd_frame_opens_a_rendered_frame_in_the_viewer(tmp_path, synth_root):
+    from PIL import Image
+
+    from annotate.lift_convention import intrinsics
+
+    # a rendered synthetic table (colour JPEG, float depth in metres) as a camera driver saves it:
+    # a millimetre 16-bit depth PNG and the intrinsics in a JSON
+    scene = "synth-7-000000"
+    depth_m = np.load(synth_root / "depth" / f"{scene}.npy")
+    Image.fromarray(np.round(depth_m * 1000).astype(np.uint16)).save(tmp_path / "depth.png")
+    K = intrinsics(depth_m.shape[1], depth_m.shape[0])
+    (tmp_path / "camera.json").write_text(json.dumps({"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]}))
+    done = _run("examples/view_rgbd_frame.py", "--rgb", str(synth_root / "image" / f"{scene}.jpg"),
+                "--depth", str(tmp_path / "depth.png"), "--intrinsics", str(tmp_path / "camera.json"),
+                "--depth-scale", "1000", "--out", str(tmp_path / "frames"), "--check", "--port", "0")
+    assert done.returncode == 0, done.stderr
+    check = re.search(r"check: scene '(.+)' opened: (\d+) points from (\d+) depth pixels, z ([\d.]+)\.\.([\d.]+) m; "
+                      r"model loaded; viewer answers HTTP 200", done.stdout)
+    assert check, done.stdout
+    assert check[1] == scene and int(check[2]) == 8192 and int(check[3]) == int((depth_m > 0).sum())
+    assert 0.3 < float(check[4]) < float(check[5]) < 1.5  # metres in front of the camera: the scale was applied
+    assert re.search(r"open http://127\.0\.0\.1:\d+ in a browser", done.stdout), done.stdout
+    # the kept folder is an RGB-D source the viewer command reopens
+    assert sorted(p.name for p in (tmp_path / "frames" / scene).iterdir()) == ["color.png", "depth.png", "intrinsics.json"]
+    assert open_source(tmp_path / "frames").scene_ids() == [scene]
