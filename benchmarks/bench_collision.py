@@ -7,7 +7,6 @@ each gripper marker); the table also reports how often they agree.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 

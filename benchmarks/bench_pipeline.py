@@ -59,7 +59,7 @@ def main() -> int:
           f"{torch.get_num_threads()} torch threads, medians over {len(base)} detections\n")
     print("| path | K | " + " | ".join(f"{s} s" for s in STAGES) + " | ratio to baseline | budget |")
     print("|---|---|" + "---|" * (len(STAGES) + 2))
-    print(f"| baseline: Detector.detect, 64 samples | — | " + " | ".join("" for _ in STAGES[:-1]) + f" | {b:.3f} | 1.00 | |")
+    print("| baseline: Detector.detect, 64 samples | — | " + " | ".join("" for _ in STAGES[:-1]) + f" | {b:.3f} | 1.00 | |")
     for k in ks:
         for name, rows in (("first prompt on a scene", first[k]), ("further prompt, encoding kept", further[k])):
             med = {s: statistics.median(r[s] for r in rows) for s in STAGES}

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -22,7 +21,8 @@ import torch
 
 
 from model.diffusion import GuidedEps, Schedule, ddim_step, ddim_timesteps, ddpm_step, guidance_embeddings, sample
-from model.network import LGrasp6DNet
+from model.guidance import FORMS, guidance_form
+from model.network import ANCHOR_MODES, LGrasp6DNet
 from model.reference_ops import encode_reference, predict_noise_reference
 
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "grasp-anything-6d" / "pc"
@@ -60,7 +60,7 @@ def _reference_eps(net, tokens_rep, text_rep, g, t, w, npg):
 
 def _reference_inputs(net, context, text, npg):
     g = guidance_embeddings(net, context, text, npg=npg)
-    rows = [g.text * 0, g.text, g.negative] if npg else [g.text]
+    rows = [g.text * 0, g.text, g.negatives[0]] if npg else [g.text]
     text_rep = torch.cat([r.expand(N_GRASPS, -1) for r in rows])
     tokens_rep = context.tokens.expand(len(rows) * N_GRASPS, -1, -1).contiguous()  # own copy per row
     return tokens_rep, text_rep
@@ -76,6 +76,23 @@ def _reference_sample(net, schedule, context, text, times, npg, gen):
         else:
             g = ddim_step(schedule, g, eps, t, times[i + 1] if i + 1 < len(times) else 0)
     return g
+
+
+def _form_steps(points, text, g, reps: int) -> dict[tuple[str, str], float]:
+    """One guided step of each guidance form on an anchored network (the shipped architecture), both anchors."""
+    out = {}
+    schedule = Schedule.linear()
+    for anchor in ANCHOR_MODES:
+        torch.manual_seed(0)
+        net = LGrasp6DNet(DIM, local_tokens=True, anchor=anchor).eval()
+        net.set_schedule(schedule.alpha_bars)
+        context = net.encode_scene(points, fps_start=0)
+        emb = guidance_embeddings(net, context, text)
+        for name in FORMS:
+            guided = GuidedEps(net, context, emb, guidance_form(name))
+            guided(g, 100)
+            out[(anchor, name)] = _median_time(lambda guided=guided: guided(g, 100), 20 * reps)
+    return out
 
 
 def main() -> None:
@@ -98,10 +115,11 @@ def main() -> None:
         enc_ref = time.perf_counter() - t0
         context = net.encode_scene(points, fps_start=0)
 
-        guided = GuidedEps(net, context, guidance_embeddings(net, context, text), 0.2, 1.0)
+        guided = GuidedEps(net, context, guidance_embeddings(net, context, text), guidance_form("paper", 0.2), 1.0)
         g = torch.randn(N_GRASPS, 7)
         guided(g, 100)
         step = _median_time(lambda: guided(g, 100), 20 * reps)
+        forms = _form_steps(points, text, g, reps)
         ref_in = {npg: _reference_inputs(net, context, text, npg) for npg in (True, False)}
         step_ref = {
             npg: _median_time(lambda npg=npg: _reference_eps(net, *ref_in[npg], g, 100, 0.2, npg), reps)
@@ -113,6 +131,7 @@ def main() -> None:
             ("  reference re-encodes per grasp", enc, 64 * enc_ref, "x64"),
             ("1 guided step (3 x 64 rows)", step, step_ref[True], ""),
         ]
+        rows += [(f"  anchored ({anchor}), form {name}", t, step_ref[True], "") for (anchor, name), t in forms.items()]
         for npg in (True, False):
             cases = [("DDIM-10", "ddim", 10), ("DDIM-20", "ddim", 20), ("DDIM-50", "ddim", 50), ("DDPM-200", "ddpm", None)]
             for name, sampler, steps in cases:

@@ -10,8 +10,6 @@ Generates into a temporary folder (deleted afterwards) with the same code path a
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import tempfile
 
 

@@ -246,7 +246,9 @@ def evaluate(
         if delivered.counts["success_rate"]:
             bar.set_postfix(success=f"{delivered.mean('success_rate'):.3f}", raw=f"{raw.mean('success_rate'):.3f}")
     bar.close()
-    settings = {"npg": npg, "w": request.w if npg else None, "sampler": request.sampler,
+    form = pipeline.detector.form(request.guidance, request.w, request.w_neg)
+    settings = {"npg": npg, "guidance": form.name if npg else None, "w": form.w if npg else None,
+                "w_neg": form.w_neg if npg else None, "sampler": request.sampler,
                 "steps": pipeline.detector.check_request("x", request.n, request.sampler, request.steps),
                 "n": request.n, "seed": request.seed, "raw_only": request.raw,
                 "oversample": 1 if request.raw else request.oversample, "repair": request.repair and not request.raw,

@@ -22,6 +22,23 @@ class Losses:
     noise: torch.Tensor
     negative: torch.Tensor
     ground: torch.Tensor | None = None
+    branch: torch.Tensor | None = None  # the negative branch's noise loss (other objects' grasps under t~)
+    branch_ground: torch.Tensor | None = None  # its attention on the other objects' tokens
+
+
+@dataclass
+class NegativeTargets:
+    """What trains the branch that receives t~: grasps of the scene's *other* objects, and their tokens.
+
+    ``grasps`` ``(B, G, 7)`` (each drawn from a random other object of the row's scene), ``has``
+    ``(B,)`` (rows whose scene has another object with grasps), ``tokens`` ``(B, n)`` (scene tokens on
+    any object but the prompted one; None skips the grounding), ``weight`` the term's weight.
+    """
+
+    grasps: torch.Tensor
+    has: torch.Tensor
+    tokens: torch.Tensor | None = None
+    weight: float = 1.0
 
 
 def training_loss(
@@ -41,6 +58,7 @@ def training_loss(
     token_targets: torch.Tensor | None = None,
     ground_weight: float = 0.0,
     token_any: torch.Tensor | None = None,
+    other: NegativeTargets | None = None,
 ) -> Losses:
     """0.9 * noise MSE + 0.1 * min over the scene's other prompts of ||t~ - t_i||^2.
 
@@ -58,6 +76,12 @@ def training_loss(
     the prompt dropped or no token on the object add nothing. ``token_any`` ``(B, n)`` (tokens on
     any object) gives the prompt-dropped rows a target too: the prompt-free model grasps *some*
     object, and negative guidance starts from its prediction.
+
+    ``other`` trains the negative branch (the paper trains t~ only to be near another prompt's
+    embedding): the denoiser conditioned on t~ = negative_net(mean(tokens) - t) must predict the
+    noise of the *other* objects' grasps, with the gradient reaching the negative head, and (with
+    ``ground_weight``) its queries' attention is grounded on the other objects' tokens. Then
+    eps(t) - eps(t~) points from the other objects towards the named one, as guidance assumes.
     """
     B, G, _ = g0.shape
     device = g0.device
@@ -91,4 +115,35 @@ def training_loss(
     if ground_loss is not None:
         total = total + ground_weight * ground_loss
         ground_loss = ground_loss.detach()
-    return Losses(total, noise_loss.detach(), negative_loss.detach(), ground_loss)
+    branch = branch_ground = None
+    if other is not None and other.weight > 0 and bool(other.has.any()):
+        branch, branch_ground = _negative_branch(net, schedule, context, predicted, other, generator, ground_weight)
+        total = total + other.weight * (branch + (ground_weight * branch_ground if branch_ground is not None else 0.0))
+        branch = branch.detach()
+        branch_ground = None if branch_ground is None else branch_ground.detach()
+    return Losses(total, noise_loss.detach(), negative_loss.detach(), ground_loss, branch, branch_ground)
+
+
+def _negative_branch(
+    net: LGrasp6DNet, schedule: Schedule, context: SceneContext, negative: torch.Tensor, other: NegativeTargets,
+    generator: torch.Generator | None, ground_weight: float,
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Noise loss (and attention grounding) of the other objects' grasps under the learned negative ``(B, D)``."""
+    g0 = other.grasps
+    B, G, _ = g0.shape
+    device = g0.device
+    t = torch.randint(1, schedule.T + 1, (B, G), generator=generator, device=generator_device(generator, device)).to(device)
+    noise = gaussian((B, G, GRASP_DIM), generator, device, g0.dtype)
+    g_t = schedule.q_sample(g0, t, noise)
+    grounded = other.tokens is not None and ground_weight > 0
+    out = net.predict_noise(g_t, t, negative.unsqueeze(1), context, with_attention=grounded)
+    eps, attention = out if grounded else (out, None)
+    rows = other.has
+    loss = ((eps - noise) ** 2)[rows].mean()
+    ground = None
+    if grounded:
+        wanted = other.tokens.unsqueeze(1).expand(-1, G, -1)
+        mass = (attention.mean(1) * wanted.to(attention.dtype)).sum(-1)  # (B, G)
+        keep = rows & other.tokens.any(-1)
+        ground = -torch.log(mass[keep].clamp_min(1e-6)).mean() if bool(keep.any()) else mass.sum() * 0.0
+    return loss, ground

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from model.defaults import DEFAULT_STEPS, DEFAULT_W
+from model.defaults import DEFAULT_STEPS
 from model.errors import InputError, LGrasp6DError
 from model.metrics import grasp_landing
 
@@ -57,7 +57,7 @@ class NPGAnalysis:
     scene: str
     n: int
     steps: int
-    w: float
+    guidance: str  # the form and scales "with NPG" used, e.g. "paper w=0.2"
     seed: int
     objects: list[ObjectResult]
     embedding: np.ndarray | None = None  # (2 * K * n, 2), rows in the order of :meth:`stacked`
@@ -80,7 +80,7 @@ class NPGAnalysis:
             "scene": self.scene,
             "n": self.n,
             "steps": self.steps,
-            "w": self.w,
+            "guidance": self.guidance,
             "seed": self.seed,
             "tsne_s": self.tsne_s,
             "objects": [
@@ -111,10 +111,12 @@ def sample_npg_sets(
     scene: str = "",
     n: int = 1000,
     steps: int = DEFAULT_STEPS,
-    w: float = DEFAULT_W,
+    w: float | None = None,
     seed: int = 0,
+    guidance: str | None = None,
+    w_neg: float | None = None,
 ) -> NPGAnalysis:
-    """Sample ``n`` grasps per prompt with and without NPG (DDIM ``steps``); count landings where masks exist.
+    """Sample ``n`` grasps per prompt with and without NPG (DDIM ``steps``; the form ``guidance`` at ``w``, ``w_neg``, default the checkpoint's); count landings where masks exist.
 
     Object ``i`` uses seed ``seed + i`` in both settings (paired noise). The detection pipeline
     returns the raw samples (``raw=True``): the figure is about the sampler's distribution.
@@ -136,13 +138,15 @@ def sample_npg_sets(
         res = ObjectResult(index=i, prompt=prompt)
         for name in SETTINGS:
             start = time.perf_counter()
-            det = pipeline.run(points, DetectRequest(prompt, n=int(n), steps=steps, w=w, npg=name == "with NPG", seed=seed + i, raw=True))
+            det = pipeline.run(points, DetectRequest(prompt, n=int(n), steps=steps, w=w, npg=name == "with NPG", seed=seed + i, raw=True,
+                                                     guidance=guidance, w_neg=w_neg))
             res.seconds[name] = time.perf_counter() - start
             res.vectors[name], res.poses[name], res.widths[name] = det.vectors, det.poses, det.widths
             if i in masks:
                 res.counts[name] = landing_counts(points, masks, i, det.poses, det.widths)
         objects.append(res)
-    return NPGAnalysis(scene=scene, n=int(n), steps=int(steps), w=float(w), seed=int(seed), objects=objects)
+    form = detector.form(guidance, w, w_neg).describe()
+    return NPGAnalysis(scene=scene, n=int(n), steps=int(steps), guidance=form, seed=int(seed), objects=objects)
 
 
 def embed_tsne(analysis: NPGAnalysis, *, perplexity: float = 30.0) -> np.ndarray:
@@ -168,7 +172,7 @@ def embed_tsne(analysis: NPGAnalysis, *, perplexity: float = 30.0) -> np.ndarray
 
 def format_counts(analysis: NPGAnalysis) -> str:
     """The per-object table printed by ``lgrasp6d analyze-npg``."""
-    lines = [f"scene {analysis.scene}: {analysis.n} grasps per object and setting, DDIM-{analysis.steps}, w = {analysis.w:g}, seed {analysis.seed}"]
+    lines = [f"scene {analysis.scene}: {analysis.n} grasps per object and setting, DDIM-{analysis.steps}, NPG {analysis.guidance}, seed {analysis.seed}"]
     lines.append(f"{'object':<40} {'setting':<12} {'on target':>10} {'on others':>10} {'on none':>8}")
     for o in analysis.objects:
         label = f"{o.index}: {o.prompt}"[:40]

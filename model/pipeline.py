@@ -33,7 +33,7 @@ from typing import Any, Literal
 import numpy as np
 
 from model.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points, _digest
-from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W  # noqa: F401 (DEFAULT_STEPS: see steps)
+from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS  # noqa: F401 (DEFAULT_STEPS: see steps)
 from model.diffusion import NegativeMode
 from model.errors import InputError
 from model.grasp import MAX_WIDTH, poses_to_vectors
@@ -79,7 +79,8 @@ REPAIR_MOVES: tuple[Move, ...] = (
 class DetectRequest:
     """Everything a detection depends on; the same request on the same points gives the same grasps.
 
-    ``npg=None`` follows the checkpoint's default guidance; ``negative_mode=None`` is ``"both"``
+    ``npg=None`` follows the checkpoint's default guidance; ``guidance`` names the form and ``w`` /
+    ``w_neg`` its scales (None: the checkpoint's, :meth:`model.detector.Detector.form`); ``negative_mode=None`` is ``"both"``
     when ``negatives`` are named, else ``"learned"``. ``steps``: DDIM step count (None:
     ``DEFAULT_STEPS``); DDPM always runs all T (None or T). ``raw`` returns the ``n`` samples as drawn, unchecked and unranked.
     """
@@ -88,8 +89,10 @@ class DetectRequest:
     n: int = DEFAULT_N
     sampler: Sampler = DEFAULT_SAMPLER
     steps: int | None = None  # None: DDIM-DEFAULT_STEPS, or all T for DDPM
-    w: float = DEFAULT_W
+    w: float | None = None
     npg: bool | None = None
+    guidance: str | None = None
+    w_neg: float | None = None
     negatives: tuple[str, ...] = ()
     negative_mode: NegativeMode | None = None
     seed: int = 0
@@ -160,6 +163,7 @@ class Delivery:
     raw: Detection  # every sample as drawn (oversample * n, or n with raw=True)
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage and "total"
     evaluator: str | None = None  # which evaluator ranked (None: support)
+    guidance: str | None = None  # the form and scales used, e.g. "paper w=0.2" (None without NPG)
 
     @property
     def raw_sample(self) -> Detection:
@@ -284,6 +288,9 @@ class Pipeline:
             raise InputError(f"oversample must be an integer >= 1, got {k!r}")
         npg = det.guidance(request.npg)
         mode = request.resolved_negative_mode(npg)
+        form = det.form(request.guidance, request.w, request.w_neg)
+        if npg and form.edits_attention and not det.net.anchor:
+            raise InputError(f"guidance form {form.name!r} acts on the anchor; this checkpoint has none")
         if request.negatives and not npg:
             raise InputError("negative prompts need negative guidance; turn negative guidance on")
         if npg and mode in ("user", "both") and not request.negatives:
@@ -308,7 +315,7 @@ class Pipeline:
         mode = request.resolved_negative_mode(npg)
         raw = self.detector.detect(
             pts, request.prompt, n=request.candidates(), sampler=request.sampler,
-            steps=request.steps, w=request.w, npg=npg,
+            steps=request.steps, w=request.w, npg=npg, guidance=request.guidance, w_neg=request.w_neg,
             negatives=request.negatives if npg and mode != "learned" else (), negative_mode=mode,
             seed=request.seed, callback=callback, every=every, cancel=cancel, scene=scene,
         )
@@ -350,6 +357,7 @@ class Pipeline:
                             [names[i] for i in order], None if probs is None else probs[order])
         timings = {"encode": t_enc - start + raw.encode_s, "sample": raw.sample_s, "check": t_check - t_sample,
                    "repair": t_repair - t_check, "score": t_score - t_repair, "total": t_score - start}
+        form = self.detector.form(request.guidance, request.w, request.w_neg).describe() if npg else None
         return Delivery(request, npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
-                        None if request.raw or evaluator is None else evaluator.name)
+                        None if request.raw or evaluator is None else evaluator.name, form)
 

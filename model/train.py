@@ -29,7 +29,7 @@ from tqdm import tqdm
 from model.atomic import write_atomic
 from model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from model.diffusion import Schedule
-from model.losses import training_loss
+from model.losses import NegativeTargets, training_loss
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.network import LGrasp6DNet
@@ -44,20 +44,27 @@ CHECKPOINT_NAME = "last.pt"
 class Objective(torch.nn.Module):
     """The loss as a module's forward, so DistributedDataParallel sees the call and syncs gradients."""
 
-    def __init__(self, net: LGrasp6DNet, schedule: Schedule, p_uncond: float, ground_weight: float = 0.0) -> None:
+    def __init__(self, net: LGrasp6DNet, schedule: Schedule, p_uncond: float, ground_weight: float = 0.0,
+                 negative_branch: float = 0.0) -> None:
         super().__init__()
         self.net = net
         self.schedule = schedule
         self.p_uncond = p_uncond
         self.ground_weight = ground_weight
+        self.negative_branch = negative_branch
 
     def forward(self, points, grasps, text, negatives, negative_mask, generator=None, tokens=None, local=None,
-                token_targets=None, token_any=None):
+                token_targets=None, token_any=None, other_grasps=None, other_mask=None):
         context = None if tokens is None else self.net.context_from_tokens(tokens, local)
+        other = None
+        if self.negative_branch > 0 and other_grasps is not None:
+            other_tokens = None if token_any is None else token_any & ~token_targets
+            other = NegativeTargets(other_grasps, other_mask, other_tokens, self.negative_branch)
         losses = training_loss(self.net, self.schedule, points, grasps, text, negatives, negative_mask,
                                generator=generator, p_uncond=self.p_uncond, context=context,
-                               token_targets=token_targets, token_any=token_any, ground_weight=self.ground_weight)
-        return losses.total, losses.noise, losses.negative, losses.ground
+                               token_targets=token_targets, token_any=token_any, ground_weight=self.ground_weight,
+                               other=other)
+        return losses.total, losses.noise, losses.negative, losses.ground, losses.branch
 
 
 @dataclass
@@ -92,6 +99,7 @@ class TrainConfig:
     eps_clip: float | None = None
     token_cache: str | None = None
     anchor: str | None = None  # None, "mean" or "mixture" (model.network.ANCHOR_MODES)
+    negative_branch: float = 0.0  # weight of the negative branch's loss (model.losses.NegativeTargets); 0: off
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
@@ -287,7 +295,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         _init_from(net, Path(cfg.init), cfg.text_encoder, encoder.dim)
     tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views, cfg.token_cache) if cfg.freeze_encoder else None
     targets = _token_targets(pairs, tokens) if cfg.ground_weight > 0 else None  # (per pair, per scene)
-    objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight)
+    objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight, cfg.negative_branch)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -311,7 +319,8 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
     try:
         while step < cfg.max_steps:
             idx = rng.integers(0, len(pairs), cfg.batch_scenes)
-            batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng, with_points=tokens is None).to(device)
+            batch = pairs.batch(idx, cfg.grasps_per_scene, embed, rng, with_points=tokens is None,
+                                with_others=cfg.negative_branch > 0).to(device)
             scene_tokens = local = token_targets = token_any = None
             if tokens is not None:
                 view = rng.integers(0, cfg.token_views, len(idx))
@@ -322,9 +331,10 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
                 if targets is not None:
                     token_targets = torch.stack([targets[0][i][v] for i, v in zip(idx, view)]).to(device)
                     token_any = torch.stack([targets[1][pairs.pairs[i].scene_id][v] for i, v in zip(idx, view)]).to(device)
-            total, noise, negative, ground = model(batch.points, batch.grasps, batch.text, batch.negatives,
-                                                   batch.negative_mask, generator=gen, tokens=scene_tokens, local=local,
-                                                   token_targets=token_targets, token_any=token_any)
+            total, noise, negative, ground, branch = model(
+                batch.points, batch.grasps, batch.text, batch.negatives, batch.negative_mask, generator=gen,
+                tokens=scene_tokens, local=local, token_targets=token_targets, token_any=token_any,
+                other_grasps=batch.other_grasps, other_mask=batch.other_mask)
             if not torch.isfinite(total):
                 raise LGrasp6DError(f"step {step + 1}: the loss is not finite; lower --lr or keep --clip-grad on "
                                     f"and --resume from {ckpt_path}")
@@ -340,6 +350,8 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
                        "negative": float(negative), "seconds": round(time.perf_counter() - start, 3)}
                 if ground is not None:
                     row["ground"] = float(ground)
+                if branch is not None:
+                    row["branch"] = float(branch)
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps(row) + "\n")
                 bar.set_postfix(loss=f"{row['loss']:.4f}", noise=f"{row['noise']:.4f}", neg=f"{row['negative']:.4f}")

@@ -1,9 +1,10 @@
 """Training data: the paper's 80/20 split and batches that hold several grasps per scene.
 
 Each batch row is one (scene, prompted object): the scene's points, K grasp vectors of that
-object (so the scene encoder runs once per scene per step), the prompt's embedding, and the
+object (so the scene encoder runs once per scene per step), the prompt's embedding, the
 embeddings of the other objects' prompts in the scene (the negative-prompt targets, masked
-where a scene has fewer).
+where a scene has fewer), and K grasps of the scene's other objects (what the branch that
+receives the learned negative t~ is trained to grasp; ``other_mask`` False where there are none).
 """
 
 from __future__ import annotations
@@ -53,9 +54,13 @@ class Batch:
     text: torch.Tensor  # (B, D)
     negatives: torch.Tensor  # (B, Mneg, D)
     negative_mask: torch.Tensor  # (B, Mneg) bool, True where a negative exists
+    other_grasps: torch.Tensor  # (B, K, 7): each a grasp of a random other object of the row's scene
+    other_mask: torch.Tensor  # (B,) bool, True where the scene has another object with grasps
 
     def to(self, device: torch.device | str) -> "Batch":
-        return Batch(*(t.to(device) for t in (self.points, self.grasps, self.text, self.negatives, self.negative_mask)))
+        """The same batch on ``device``."""
+        return Batch(*(t.to(device) for t in (self.points, self.grasps, self.text, self.negatives, self.negative_mask,
+                                              self.other_grasps, self.other_mask)))
 
 
 class PairDataset:
@@ -98,6 +103,9 @@ class PairDataset:
             self._objects[sid] = union
         if not self.pairs:
             raise LGrasp6DError(f"{dataset.root}: no scene in the {split} split has a point cloud, prompts and grasps")
+        self._by_scene: dict[str, list[int]] = {}
+        for k, pair in enumerate(self.pairs):
+            self._by_scene.setdefault(pair.scene_id, []).append(k)
 
     def __len__(self) -> int:
         return len(self.pairs)
@@ -127,11 +135,13 @@ class PairDataset:
         embed: Callable[[list[str]], torch.Tensor],
         rng: np.random.Generator,
         with_points: bool = True,
+        with_others: bool = False,
     ) -> Batch:
         """Collate pairs: K grasps drawn (with replacement when an object has fewer) per pair.
 
         ``with_points=False`` leaves ``points`` empty ``(B, 0, 6)``: a frozen encoder's cached tokens
-        stand in for them, so the clouds need not be copied every step.
+        stand in for them, so the clouds need not be copied every step. ``with_others`` fills
+        ``other_grasps`` (it draws from ``rng``, so it is off unless the negative branch is trained).
         """
         pairs = [self.pairs[i] for i in indices]
         if with_points:
@@ -142,6 +152,14 @@ class PairDataset:
             np.stack([p.grasps[rng.choice(len(p.grasps), grasps_per_pair, replace=len(p.grasps) < grasps_per_pair)] for p in pairs])
         )
         text = embed([p.prompt for p in pairs])
+        others = torch.zeros_like(grasps)
+        has_other = torch.zeros(len(pairs), dtype=torch.bool)
+        for row, i in enumerate(indices if with_others else ()):
+            mates = [k for k in self._by_scene[self.pairs[i].scene_id] if k != i]
+            if mates:
+                picks = rng.choice(mates, grasps_per_pair)  # each grasp from a random other object
+                others[row] = torch.from_numpy(np.stack([self.pairs[k].grasps[rng.integers(len(self.pairs[k].grasps))] for k in picks]))
+                has_other[row] = True
         n_neg = max(1, max(len(p.negatives) for p in pairs))
         negatives = torch.zeros(len(pairs), n_neg, text.shape[1], dtype=text.dtype)
         mask = torch.zeros(len(pairs), n_neg, dtype=torch.bool)
@@ -149,4 +167,4 @@ class PairDataset:
             if p.negatives:
                 negatives[row, : len(p.negatives)] = embed(p.negatives)
                 mask[row, : len(p.negatives)] = True
-        return Batch(points, grasps, text, negatives, mask)
+        return Batch(points, grasps, text, negatives, mask, others, has_other)

@@ -6,7 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W
+from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS
+from model.guidance import FORMS
 
 MAX_GRASPS = 1024
 MAX_STEPS = 200
@@ -27,8 +28,10 @@ class DetectParams(BaseModel):
     n: int = Field(DEFAULT_N, ge=1, le=MAX_GRASPS, description="number of grasps returned")
     sampler: Literal["ddim", "ddpm"] = DEFAULT_SAMPLER
     steps: int = Field(DEFAULT_STEPS, ge=1, le=MAX_STEPS, description="DDIM steps (DDPM always runs all T = 200)")
-    w: float = Field(DEFAULT_W, ge=0.0, le=10.0, description="negative guidance scale")
+    w: float | None = Field(None, ge=0.0, le=10.0, description="the guidance form's scale (default: the checkpoint's for its form, else the form's own)")
     npg: bool | None = Field(None, description="negative prompt guidance on/off (default: the checkpoint's choice)")
+    guidance: Literal[FORMS] | None = Field(None, description="guidance form: paper, cfg, composable, perp or where (default: the checkpoint's)")
+    w_neg: float | None = Field(None, ge=0.0, le=10.0, description="negative strength of the composable and perp forms (default: the form's)")
     negatives: list[str] = Field(default_factory=list, max_length=MAX_NEGATIVES, description="prompts not to grasp")
     seed: int = Field(0, ge=0, le=2**31 - 1)
     raw: bool = Field(False, description="return the diffusion samples as drawn: no filtering, repair or ranking")
@@ -91,6 +94,7 @@ class DetectResponse(BaseModel):
     passed: int = Field(..., description="returned grasps that pass the checks")
     evaluator: str | None = Field(None, description="the learned evaluator that ranked, or null (support)")
     npg: bool = Field(..., description="negative prompt guidance was used")
+    guidance: str | None = Field(None, description="the guidance form and scales used, e.g. 'paper w=0.2' (null without guidance)")
     scene_id: str | None = None
     points: int = Field(..., description="points the model saw (8192)")
 

@@ -17,7 +17,8 @@ import numpy as np
 
 from model.default_checkpoint import resolve_checkpoint
 from model.atomic import write_atomic
-from model.defaults import DEFAULT_STEPS, DEFAULT_W
+from model.defaults import DEFAULT_STEPS
+from model.guidance import FORMS
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.npg_analysis import SETTINGS, NPGAnalysis, embed_tsne, format_counts, sample_npg_sets
@@ -75,7 +76,7 @@ def draw_figure(analysis: NPGAnalysis, out: str | Path) -> Path:
         ax.set_yticks([])
         ax.set_title(_summary(analysis, name), fontsize=10)
     fig.suptitle(
-        f"t-SNE of grasp vectors, scene {analysis.scene} ({analysis.n} per object, DDIM-{analysis.steps}, w = {analysis.w:g})",
+        f"t-SNE of grasp vectors, scene {analysis.scene} ({analysis.n} per object, DDIM-{analysis.steps}, NPG {analysis.guidance})",
         fontsize=10,
         y=1 - 6 / height,
         va="top",
@@ -110,7 +111,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="the PNG to write")
     parser.add_argument("--n", type=int, default=1000, help="grasps per object and setting (default 1000)")
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"DDIM steps (default {DEFAULT_STEPS})")
-    parser.add_argument("--w", type=float, default=DEFAULT_W, help=f"negative guidance scale (default {DEFAULT_W:g})")
+    parser.add_argument("--guidance", choices=FORMS, help="guidance form of the 'with NPG' set (default: the checkpoint's)")
+    parser.add_argument("--w", type=float, help="its guidance scale (default: the checkpoint's, else the form's)")
+    parser.add_argument("--w-neg", type=float, help="negative strength of the composable and perp forms")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (object i uses seed + i) and t-SNE random_state")
     parser.add_argument(
         "--prompt",
@@ -141,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
     detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
     start = time.perf_counter()
     analysis = sample_npg_sets(
-        detector, scene.points, prompts, scene.masks, scene=args.scene, n=args.n, steps=args.steps, w=args.w, seed=args.seed
+        detector, scene.points, prompts, scene.masks, scene=args.scene, n=args.n, steps=args.steps, w=args.w, seed=args.seed,
+        guidance=args.guidance, w_neg=args.w_neg,
     )
     sampled = time.perf_counter()
     embed_tsne(analysis)

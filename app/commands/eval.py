@@ -54,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"no scene-prompt pairs in the {args.split} split of {args.data} (scenes skipped: {reasons or 'none'})", file=sys.stderr)
     s = result.settings
     width = max(len(v) for v in LABELS.values())
-    print(f"{'guidance':<{width}}  {f'NPG w = {args.w:g}' if s['npg'] else 'none (plain conditional)'}")
+    form = f"NPG {s['guidance']} w = {s['w']:g}" + ("" if s["w_neg"] is None else f", w_neg = {s['w_neg']:g}")
+    print(f"{'guidance':<{width}}  {form if s['npg'] else 'none (plain conditional)'}")
     how = "raw samples only (--raw)" if s["raw_only"] else (
         f"K = {s['oversample']}, repair {'on' if s['repair'] else 'off'}, ranked by {s['evaluator'] or 'support'}")
     print(f"{'delivery':<{width}}  {how}")

@@ -16,7 +16,7 @@ from app.commands.sample import add_guidance_arguments
 from model.default_checkpoint import resolve_checkpoint
 from app.render_grasps import PALETTE, STATUS_STYLE, grasp_status, render_grasps, save_png
 from model.errors import LGrasp6DError
-from model.defaults import DEFAULT_STEPS, DEFAULT_W
+from model.defaults import DEFAULT_STEPS
 from model.ga6d_io import Dataset
 from model.gripper import gripper_collides
 
@@ -30,7 +30,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gt", action="store_true", help="draw the scene's ground-truth grasps instead")
     parser.add_argument("--n", type=int, default=16, help="grasps to detect, or ground-truth grasps drawn per object (default 16)")
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"DDIM steps (default {DEFAULT_STEPS})")
-    parser.add_argument("--w", type=float, default=DEFAULT_W, help=f"negative guidance scale (default {DEFAULT_W:g})")
     parser.add_argument("--raw", action="store_true", help="draw the raw diffusion samples instead of the pipeline's delivered grasps")
     add_guidance_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="sampling / subset seed")
@@ -92,14 +91,14 @@ def run(args: argparse.Namespace) -> int:
             target = None
         detector = Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device=args.device)
         out = Pipeline(detector).run(points, DetectRequest(args.prompt, n=args.n, steps=args.steps, w=args.w, npg=args.npg,
-                                                            seed=args.seed, raw=args.raw))
+                                                            guidance=args.guidance, w_neg=args.w_neg, seed=args.seed, raw=args.raw))
         poses, widths = out.poses, out.widths
         status = grasp_status(points, poses, widths, scene.masks, target)
         colours = [STATUS_STYLE[s][0] for s in status]
         counts = Counter(status)
         legend = [(STATUS_STYLE[s][0], f"{STATUS_STYLE[s][1]}: {counts[s]}") for s in STATUS_STYLE if counts[s]]
         cfr = 1.0 - float(gripper_collides(points, poses, widths).mean())
-        npg = f"NPG w={args.w:g}" if out.npg else "no NPG"
+        npg = f"NPG {detector.form(args.guidance, args.w, args.w_neg).describe()}" if out.npg else "no NPG"
         kind = "raw samples" if args.raw else "grasps delivered"
         title = f"{_short(args.scene)}: {args.prompt!r}, {len(widths)} {kind} (DDIM-{args.steps}, {npg}), CFR {cfr:.2f}"
         summary = title + (f", on target {counts['target'] + counts['target-collides']}/{len(status)}" if target is not None else "")

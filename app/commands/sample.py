@@ -8,11 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W
+from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, GUIDANCE_SCALES
 from model.detector import Detector
 from model.errors import LGrasp6DError
 from model.default_checkpoint import resolve_checkpoint
 from model.ga6d_io import Dataset
+from model.guidance import FORMS
 from model.pipeline import DetectRequest, Delivery, Pipeline
 
 def add_guidance_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,6 +23,11 @@ def add_guidance_arguments(parser: argparse.ArgumentParser) -> None:
                           help="plain conditional model, no negative prompt guidance")
     guidance.add_argument("--npg", dest="npg", action="store_true",
                           help="negative prompt guidance (default: the checkpoint's choice, see MODEL_CARD.md)")
+    parser.add_argument("--guidance", choices=FORMS, metavar="FORM",
+                        help=f"guidance form: {', '.join(FORMS)} (default: the checkpoint's; see model/guidance.py)")
+    parser.add_argument("--w", type=float, help="the form's guidance scale (default: the checkpoint's for its form, "
+                        f"else the form's own: {', '.join(f'{k} {v[0]:g}' for k, v in GUIDANCE_SCALES.items())})")
+    parser.add_argument("--w-neg", type=float, help="negative strength of the composable and perp forms (default: the form's)")
 
 
 def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,7 +37,6 @@ def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n", type=int, default=DEFAULT_N, help=f"grasps returned per prompt (default {DEFAULT_N})")
     parser.add_argument("--sampler", choices=("ddpm", "ddim"), default=DEFAULT_SAMPLER, help="ddim (default) or ddpm (all T steps)")
     parser.add_argument("--steps", type=int, help=f"DDIM steps 1..T (default {DEFAULT_STEPS}); DDPM runs all T")
-    parser.add_argument("--w", type=float, default=DEFAULT_W, help=f"negative guidance scale (default {DEFAULT_W:g})")
     add_guidance_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="random seed: the same seed gives the same grasps")
     parser.add_argument("--raw", action="store_true", help="the plain diffusion samples as drawn: no checks-based filtering, repair or ranking")
@@ -52,7 +57,8 @@ def request_from_args(args: argparse.Namespace, prompt: str = "-") -> DetectRequ
         raise LGrasp6DError(f"--oversample must be >= 1, got {args.oversample}")
     negatives = tuple(getattr(args, "negative", None) or ())
     return DetectRequest(
-        prompt=prompt, n=args.n, sampler=args.sampler, steps=args.steps, w=args.w, npg=args.npg, negatives=negatives,
+        prompt=prompt, n=args.n, sampler=args.sampler, steps=args.steps, w=args.w, npg=args.npg,
+        guidance=args.guidance, w_neg=args.w_neg, negatives=negatives,
         negative_mode=getattr(args, "negative_mode", None), seed=args.seed, raw=args.raw, oversample=args.oversample,
         repair=args.repair,
     )
@@ -74,8 +80,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--negative-mode",
         choices=("learned", "user", "both"),
-        help="negative branch: learned t~ (default without --negative), user = mean of the named "
-        "negatives, both = mean of t~ and the named ones (default with --negative)",
+        help="negative branches: learned t~ (default without --negative), user = one branch per named "
+        "negative, both = t~ and the named ones (default with --negative)",
     )
     parser.add_argument("--out", help="write poses, widths, vectors, checks and timings (best first) to this .npz")
 

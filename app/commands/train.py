@@ -48,6 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ground-weight", type=float, default=d.ground_weight,
                         help="weight of the grounding loss: attention on the prompted object's tokens (default 0, "
                              "off; needs --freeze-encoder and --local-tokens)")
+    parser.add_argument("--negative-branch", type=float, default=d.negative_branch, metavar="WEIGHT",
+                        help="train the branch that receives the learned negative t~ to grasp the scene's other "
+                             "objects (its attention grounded on their tokens with --ground-weight); 0 (default) off")
     parser.add_argument("--eps-clip", type=float, default=None,
                         help="clamp the guided noise to [-C, C] when sampling this checkpoint (default: no clamp; "
                              "the reference clamps at 1)")
@@ -67,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
         token_views=args.token_views, canonical_grasps=args.canonical_grasps,
         representation=args.representation, local_tokens=args.local_tokens, init=args.init,
         ground_weight=args.ground_weight, eps_clip=args.eps_clip, token_cache=args.token_cache, anchor=args.anchor,
+        negative_branch=args.negative_branch,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")

@@ -1,8 +1,10 @@
 """The Prompt panel: the prompt, the sampler and guidance settings, and the Detect / Cancel controls.
 
 Its widgets are the one source of a detection's settings (:meth:`PromptPanel.settings`); every
-default comes from :mod:`model.defaults`. Enter in the prompt box detects; changing guidance,
-``w``, raw or compare re-runs the shown prompt with the same seed, so the effect is seen alone.
+default comes from :mod:`model.defaults` and the checkpoint (its guidance form and scales).
+Enter in the prompt box detects; changing guidance, its form or scales, raw or compare re-runs
+the shown prompt with the same seed, so the effect is seen alone. Picking a form sets its scales
+to that form's defaults (a ``w`` means something else in each form).
 """
 
 from __future__ import annotations
@@ -11,8 +13,11 @@ import viser
 
 from app.viewer.result import DetectSettings
 from app.viewer.session import ViewerSession
-from model.defaults import DEFAULT_N, DEFAULT_SAMPLER, DEFAULT_STEPS, DEFAULT_W
+from model.defaults import DEFAULT_N, DEFAULT_SAMPLER, DEFAULT_STEPS
 from model.detector import Progress
+from model.guidance import FORMS, GuidanceForm, guidance_form
+
+MAX_SCALE = 5.0
 
 
 class PromptPanel:
@@ -34,7 +39,12 @@ class PromptPanel:
             detector = session.detector
             self.npg = gui.add_checkbox("Negative guidance", initial_value=detector.default_npg if detector else True,
                                         hint="the checkpoint's default is what measured better on held-out data")
-            self.w = gui.add_slider("w", min=0.0, max=3.0, step=0.05, initial_value=DEFAULT_W)
+            form = detector.default_form if detector else guidance_form()
+            self.form = gui.add_dropdown("Guidance form", FORMS, initial_value=form.name,
+                                         hint="how the prompt-free, prompted and negative branches combine (model/guidance.py)")
+            self.w = gui.add_slider("w", min=0.0, max=MAX_SCALE, step=0.05, initial_value=form.w)
+            self.w_neg = gui.add_slider("w_neg", min=0.0, max=MAX_SCALE, step=0.05, initial_value=form.w_neg or 0.0,
+                                        visible=form.w_neg is not None, hint="negative strength (composable, perp)")
             self.raw = gui.add_checkbox("Raw samples", initial_value=False,
                                         hint="the diffusion samples as drawn: no checks, repair or ranking (research comparisons)")
             self.compare = gui.add_checkbox("Compare with / without NPG", initial_value=False)
@@ -46,7 +56,8 @@ class PromptPanel:
         self.detect_button.on_click(lambda _: self.detect())
         self.cancel_button.on_click(lambda _: session.cancel())
         self.sampler.on_update(lambda _: self._on_sampler())
-        for handle in (self.npg, self.w, self.compare, self.raw):
+        self.form.on_update(lambda _: self._on_form())
+        for handle in (self.npg, self.w, self.w_neg, self.compare, self.raw):
             handle.on_update(lambda _: self._resample())
         session.subscribe("prompt", self._asked)
         session.subscribe("job", self._job_changed)
@@ -63,7 +74,9 @@ class PromptPanel:
             seed=int(self.seed.value),
             raw=bool(self.raw.value),
             npg=bool(self.npg.value),
+            guidance=self.form.value,
             w=float(self.w.value),
+            w_neg=float(self.w_neg.value) if self.w_neg.visible else None,
             compare=bool(self.compare.value),
             negatives=negatives if self.negative_mode.value != "learned" and self.npg.value else (),
             negative_mode=self.negative_mode.value,
@@ -84,6 +97,20 @@ class PromptPanel:
         ddpm = self.sampler.value == "ddpm"
         self.steps.disabled = ddpm
         self.steps.label = "DDPM steps (all T)" if ddpm else "DDIM steps"
+
+    def _form_defaults(self, name: str) -> GuidanceForm:
+        detector = self.session.detector
+        return detector.form(name) if detector is not None else guidance_form(name)
+
+    def _on_form(self) -> None:
+        form = self._form_defaults(self.form.value)
+        self._building = True  # one re-run for the whole change, not one per slider
+        self.w.value = form.w
+        self.w_neg.visible = form.w_neg is not None
+        if form.w_neg is not None:
+            self.w_neg.value = form.w_neg
+        self._building = False
+        self._resample()
 
     def _resample(self) -> None:
         """Guidance, w, raw or compare changed: re-run the last prompt with the same seed, if there was one."""

@@ -22,7 +22,7 @@ def summary(r: Result) -> str:
     counts = {k: 0 for k in ("target", "other object", "elsewhere", "free", "empty", "collision")}
     for label in r.labels():
         counts[label] += 1
-    guidance = f"NPG w = {s.w:g}" if out.npg else "no NPG"
+    guidance = f"NPG {out.guidance}" if out.npg else "no NPG"
     sampler = "DDPM-200" if s.sampler == "ddpm" else f"DDIM-{s.steps or DEFAULT_STEPS}"
     t = out.timings
     repaired = sum(bool(x) for x in out.verdicts.repair)

@@ -98,3 +98,35 @@ def test_training_drops_the_prompt_at_p(small, monkeypatch):
                   generator=torch.Generator().manual_seed(0))
     kept = masks[0].mean().item()
     assert masks[0].shape == (1, 20000, 1) and abs(kept - 0.9) < 0.01
+
+
+def test_the_negative_branch_learns_the_other_objects_grasps_through_the_negative_head(small):
+    """Its noise loss is the denoiser's error on other objects' grasps under t~, with the gradient in negative_net;
+    rows without another object add nothing; grounding rewards attention on the other objects' tokens."""
+    from model.losses import NegativeTargets
+
+    _, _, s = small
+    torch.manual_seed(2)
+    net = LGrasp6DNet(32)
+    ctx = net.context_from_tokens(torch.randn(2, 128, 32))
+    text, negatives, mask = torch.randn(2, 32), torch.randn(2, 1, 32), torch.ones(2, 1, dtype=torch.bool)
+    g0, others = torch.randn(2, 8, 7), torch.randn(2, 8, 7)
+    gen = lambda: torch.Generator().manual_seed(0)  # noqa: E731
+    base = training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx)
+    assert base.branch is None
+    tokens = torch.zeros(2, 128, dtype=torch.bool)
+    tokens[:, :10] = True
+    other = NegativeTargets(others, torch.tensor([True, False]), tokens, weight=0.5)
+    out = training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx, other=other, ground_weight=0.2)
+    assert out.branch is not None and out.branch_ground is not None
+    torch.testing.assert_close(out.noise, base.noise), "the prompted branch's loss is unchanged"
+    torch.testing.assert_close(out.total.detach(), base.total.detach() + 0.5 * (out.branch + 0.2 * out.branch_ground))
+    only = training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx, other=other, ground_weight=0.2)
+    net.zero_grad()
+    (only.total - training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx).total).backward()
+    assert net.negative_net[3].weight.grad.abs().sum() > 0, "the branch's loss reaches the negative head"
+    flipped = NegativeTargets(others, torch.tensor([False, True]), tokens, weight=0.5)
+    out_b = training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx, other=flipped, ground_weight=0.2)
+    assert not torch.isclose(out_b.branch, out.branch), "only rows with another object count"
+    none = NegativeTargets(others, torch.tensor([False, False]), tokens, weight=0.5)
+    assert training_loss(net, s, None, g0, text, negatives, mask, generator=gen(), context=ctx, other=none).branch is None

@@ -45,6 +45,13 @@ def test_batches_hold_k_grasps_per_pair_and_masked_negatives(tmp_path):
     assert batch.negatives[0, 0, 1] == 1.0  # scene a, object 0: its negative is object 1's prompt
     own = torch.from_numpy(pairs.pairs[0].grasps)
     assert all(any(torch.allclose(g, o) for o in own) for g in batch.grasps[0])
+    assert not batch.other_mask.any(), "other objects' grasps are drawn only when asked for"
+
+    rng = np.random.default_rng(0)
+    with_others = pairs.batch([0, 2], grasps_per_pair=5, embed=embed, rng=rng, with_others=True)
+    assert with_others.other_mask.tolist() == [True, False], "scene b has no other object"
+    mate = torch.from_numpy(pairs.pairs[1].grasps)  # scene a's other object
+    assert all(any(torch.allclose(g, o) for o in mate) for g in with_others.other_grasps[0])
 
 
 def test_a_dataset_without_trainable_pairs_is_a_clear_error(tmp_path, samples_root):

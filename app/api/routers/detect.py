@@ -61,7 +61,7 @@ async def detect(request: Request, state: State) -> DetectResponse:
     params, points, mask = await _params_and_points(state, request)
     job_request = DetectRequest(
         prompt=params.prompt, n=params.n, sampler=params.sampler, steps=None if params.sampler == "ddpm" else params.steps,
-        w=params.w, npg=params.npg, negatives=tuple(params.negatives), seed=params.seed, raw=params.raw,
+        w=params.w, npg=params.npg, guidance=params.guidance, w_neg=params.w_neg, negatives=tuple(params.negatives), seed=params.seed, raw=params.raw,
         oversample=params.oversample, repair=params.repair,
     )
     state.pipeline.validate(job_request)
@@ -87,4 +87,4 @@ async def detect(request: Request, state: State) -> DetectResponse:
     timings = {"queue_ms": (started - queued) * 1e3, **{f"{k}_ms": out.timings[k] * 1e3 for k in TIMED}}
     return DetectResponse(grasps=grasps, timings=timings, scene_id=params.scene_id, points=int(points.shape[0]),
                           raw=job_request.raw, candidates=int(len(out.raw.widths)), passed=out.passed,
-                          evaluator=out.evaluator, npg=out.npg)
+                          evaluator=out.evaluator, npg=out.npg, guidance=out.guidance)

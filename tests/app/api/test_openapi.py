@@ -6,7 +6,8 @@ paths, methods, operation ids, parameters (name, location, required, schema), re
 response codes and schemas, so those must stay exactly as they were. Free text (``description``,
 ``summary``) is prose for people reading ``/docs``, so it may be added or reworded. New paths,
 methods, response codes, component schemas and operation keys (``tags``, say) are additions no
-client can trip over; a JSON schema itself may only gain descriptions, since any other new key
+client can trip over; a JSON schema itself may only gain descriptions and new optional
+``properties`` (a field an old client does not send or read), since any other new key
 (``required``, ``maxLength``, ...) would change what it accepts.
 """
 
@@ -48,7 +49,7 @@ def missing(have: Any, want: Any, where: tuple[str, ...] = (), strict: bool = Fa
             else:
                 inner = strict or key == "schema" or where == ("components", "schemas")
                 problems += missing(have[key], value, (*where, key), inner)
-        if strict:
+        if strict and where[-1:] != ("properties",):  # a new optional field is an addition; a new "required" entry is not
             problems += [f"{at}: added to a schema: {key}" for key in sorted(have.keys() - want.keys() - PROSE)]
         return problems
     if isinstance(want, list) and isinstance(have, list) and len(want) == len(have):
@@ -89,3 +90,9 @@ def test_the_check_catches_changes_and_lets_prose_and_additions_through():
     required["paths"]["/a"]["get"]["parameters"][1]["required"] = True
     assert missing(required, before) == ["paths > /a > get > parameters > query:extra: a new required parameter"]
     assert missing({"paths": {}}, before) == ["paths > /a: missing"]
+    body = {"components": {"schemas": {"R": {"properties": {"a": {"type": "string"}}, "required": ["a"]}}}}
+    field = json.loads(json.dumps(body))
+    field["components"]["schemas"]["R"]["properties"]["b"] = {"type": "integer"}
+    assert missing(field, body) == [], "a new optional field is an addition"
+    field["components"]["schemas"]["R"]["required"].append("b")
+    assert missing(field, body) == ['components > schemas > R > required: was ["a"], now ["a", "b"]']

@@ -91,6 +91,24 @@ def test_detect_a_scene_ranked_with_flags_and_base_poses(client):
     assert client.post("/detect", json={**explicit, "npg": not default}).json()["grasps"] != body["grasps"]
 
 
+def test_detect_takes_a_guidance_form_and_says_which_it_used(client):
+    prompt = client.get(f"/scenes/{SCENE}").json()["prompts"][0]
+    base = {"scene_id": SCENE, "prompt": prompt, "n": 8, "steps": 5, "seed": 1, "npg": True}
+    paper = client.post("/detect", json=base).json()
+    assert paper["guidance"] == "paper w=0.2"
+    cfg = client.post("/detect", json={**base, "guidance": "cfg"}).json()
+    assert cfg["guidance"] == "cfg w=1.5", "a named form gets its own default scale"
+    assert cfg["grasps"] != paper["grasps"]
+    composable = client.post("/detect", json={**base, "guidance": "composable", "w": 1.0, "w_neg": 0.0, "raw": True}).json()
+    plain = client.post("/detect", json={**base, "npg": False, "raw": True}).json()
+    assert composable["guidance"] == "composable w=1 w_neg=0" and plain["guidance"] is None
+    for a, b in zip(composable["grasps"], plain["grasps"]):  # its neutral setting is the conditional model
+        np.testing.assert_allclose(a["pose"], b["pose"], atol=1e-4)
+    bad = client.post("/detect", json={**base, "guidance": "cfg", "w_neg": 1.0})
+    assert bad.status_code == 422 and "w_neg" in bad.text
+    assert client.post("/detect", json={**base, "guidance": "loud"}).status_code == 422
+
+
 def test_detect_from_uploaded_points_and_depth(client):
     rng = np.random.default_rng(0)
     cloud = np.c_[rng.uniform(-0.2, 0.2, (9000, 2)), rng.uniform(0.5, 0.8, 9000), rng.uniform(0, 1, (9000, 3))]

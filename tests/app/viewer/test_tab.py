@@ -226,3 +226,26 @@ def test_readout_shows_raw_beside_delivered_and_the_raw_box_returns_plain_sample
     assert "**8 raw samples**" in tab.results.readout.content
     plain = tab.session.detector.detect(tab.session.scene.points, prompt, n=8, steps=3, seed=0, npg=raw.delivery.npg)
     np.testing.assert_allclose(raw.detection.poses, plain.poses)
+
+
+def test_the_guidance_form_dropdown_resamples_with_the_forms_own_scales(tab, detector):
+    tab.prompt.n_slider.value = 8
+    tab.prompt.steps.value = 3
+    tab.prompt.npg.value = True
+    tab.prompt.prompt.value = tab.session.scene.prompts[0]
+    first = tab.session.wait()
+    assert first.settings.guidance == detector.default_form.name
+    tab.prompt.form.value = "composable"  # re-samples, same seed
+    other = tab.session.wait()
+    want = detector.form("composable")
+    assert other.settings.guidance == "composable" and other.settings.w == want.w and other.settings.w_neg == want.w_neg
+    assert tab.prompt.w_neg.visible and "NPG composable" in tab.results.readout.content
+    assert not np.allclose(other.detection.poses, first.detection.poses)
+    tab.prompt.compare.value = True  # the same seed without guidance beside it
+    both = tab.session.wait()
+    assert both.compare is not None and tab.results.compared.shown
+    tab.prompt.compare.value = False
+    tab.prompt.form.value = detector.default_form.name
+    again = tab.session.wait()
+    assert not tab.prompt.w_neg.visible and tab.prompt.w.value == detector.default_form.w
+    np.testing.assert_allclose(again.detection.poses, first.detection.poses)
