@@ -27,6 +27,7 @@ import viser
 
 from app.scene_sources import open_source
 from app.viewer.result import DetectSettings
+from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from app.viewer.worker import on_worker
 from model.checkpoint import save_checkpoint
@@ -58,7 +59,7 @@ def main() -> int:
     detector = on_worker(Detector.from_checkpoint, path, device="cpu")  # as the viewer does: torch on one thread only
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
-        session = ViewerTab(server, open_source(ROOT / "scenes"), detector).session
+        session = ViewerTab(ViewerSession(server, open_source(ROOT / "scenes"), detector)).session
         prompt = session.scene.prompts[0]
         settings = DetectSettings(prompt=prompt)
         points = session.scene.points

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.scene_sources import CloudFolderSource
 from model.default_checkpoint import resolve_checkpoint
 from model.detector import Detector
+from model.errors import LGrasp6DError
 from model.pipeline import DetectRequest, Pipeline
 
 
@@ -34,10 +36,14 @@ def main() -> int:
     args = ap.parse_args()
 
     cloud = Path(args.cloud)
-    scene = CloudFolderSource(cloud.parent).load(cloud.stem)  # crop to the workspace, resample to 8192 points
-    T_base_camera = load_base_pose(args.base_pose) if args.base_pose else DEFAULT_T_BASE_CAMERA
-    pipeline = Pipeline(Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device="cpu"))
-    out = pipeline.run(scene.points, DetectRequest(args.prompt))
+    try:  # a bad file, base pose or checkpoint is one line on stderr, not a traceback
+        scene = CloudFolderSource(cloud.parent).load(cloud.stem)  # crop to the workspace, resample to 8192 points
+        T_base_camera = load_base_pose(args.base_pose) if args.base_pose else DEFAULT_T_BASE_CAMERA
+        pipeline = Pipeline(Detector.from_checkpoint(resolve_checkpoint(args.checkpoint), device="cpu"))
+        out = pipeline.run(scene.points, DetectRequest(args.prompt))
+    except LGrasp6DError as exc:
+        print(f"detect_cloud.py: error: {exc}", file=sys.stderr)
+        return 2
 
     best = []
     for g in out.grasps()[: args.top]:

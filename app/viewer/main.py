@@ -79,11 +79,9 @@ class Viewer:
 
     def _connect(self, client: viser.ClientHandle) -> None:
         try:
-            tab = ViewerTab(
-                client, self.source, self.detector, self.compute_lock,
-                detector_error=self.detector_error, review_store=self.review_store,
-                robot=self.robot, T_base_camera=self.T_base_camera, pipeline=self.pipeline,
-            )
+            session = ViewerSession(client, self.source, self.detector, self.compute_lock,
+                                    detector_error=self.detector_error, pipeline=self.pipeline)
+            tab = ViewerTab(session, review_store=self.review_store, robot=self.robot, T_base_camera=self.T_base_camera)
         except Exception:  # one tab's failure must not stop the server
             log.exception("building the viewer for client %s", client.client_id)
             return

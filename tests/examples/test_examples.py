@@ -46,6 +46,13 @@ def test_detect_cloud_on_a_ply_prints_base_frame_grasps(tmp_path):
         assert 0.3 < (np.linalg.inv(DEFAULT_T_BASE_CAMERA) @ pose)[2, 3] < 1.5
 
 
+
+def test_detect_cloud_says_what_is_wrong_in_one_line(tmp_path):
+    missing = _run("examples/detect_cloud.py", str(tmp_path / "nowhere.ply"), PROMPT)
+    assert missing.returncode == 2 and "Traceback" not in missing.stderr
+    assert missing.stderr.startswith("detect_cloud.py: error:") and "nowhere" in missing.stderr
+
+
 def test_robot_client_gets_the_best_grasp_from_the_service():
     state = ServiceState(open_source(REPO / "scenes"), Detector.from_checkpoint(DEFAULT_CHECKPOINT), T_base_camera=DEFAULT_T_BASE_CAMERA)
     server = BackgroundServer(state, port=0).start()

@@ -20,7 +20,7 @@ from model.diffusion import (
 )
 from model.errors import InputError, LGrasp6DError
 from model.guidance import guidance_form
-from model.network import LGrasp6DNet, SceneContext
+from model.network import SceneContext
 
 MU, SD = 0.3, 0.5  # the analytic data distribution N(MU, SD^2 I)
 
@@ -212,13 +212,6 @@ def test_negative_modes():
 
 
 # -- the sampling API on a real (small) network ----------------------------------------------------
-@pytest.fixture(scope="module")
-def small():
-    torch.manual_seed(0)
-    net = LGrasp6DNet(32).eval()
-    with torch.no_grad():
-        ctx = net.context_from_tokens(torch.randn(1, 128, 32))
-    return net, ctx, Schedule.linear()
 
 
 def test_same_seed_same_grasps(small):

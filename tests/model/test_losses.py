@@ -2,21 +2,12 @@
 
 from __future__ import annotations
 
-import pytest
 import torch
 
-from model.diffusion import Schedule
 from model.losses import training_loss
 from model.network import LGrasp6DNet
 
 
-@pytest.fixture(scope="module")
-def small():
-    torch.manual_seed(0)
-    net = LGrasp6DNet(32).eval()
-    with torch.no_grad():
-        ctx = net.context_from_tokens(torch.randn(1, 128, 32))
-    return net, ctx, Schedule.linear()
 
 
 

@@ -6,6 +6,7 @@ import viser
 from annotate.lift_job import lift_dataset
 from annotate.review_store import ReviewStore
 from app.scene_sources import open_source
+from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 
 
@@ -24,7 +25,7 @@ def server():
 
 
 def _session(server, lifted, name):
-    s = ViewerTab(server, open_source(lifted), None, review_store=ReviewStore(lifted / "review.sqlite"))
+    s = ViewerTab(ViewerSession(server, open_source(lifted), None), review_store=ReviewStore(lifted / "review.sqlite"))
     s.annotate.reviewer.value = name
     return s
 

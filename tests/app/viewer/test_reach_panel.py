@@ -11,6 +11,7 @@ from app.ik.robot import load_robot
 from app.scene_sources import open_source
 from app.viewer.reach_panel import REACHABLE, UNREACHABLE
 from app.viewer.result import DetectSettings
+from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from model.detector import Detector
 
@@ -20,7 +21,7 @@ REPO = Path(__file__).resolve().parents[3]
 @pytest.fixture
 def tab(ckpt):
     srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    s = ViewerTab(srv, open_source(REPO / "scenes"), Detector.from_checkpoint(ckpt, device="cpu"), robot=load_robot())
+    s = ViewerTab(ViewerSession(srv, open_source(REPO / "scenes"), Detector.from_checkpoint(ckpt, device="cpu")), robot=load_robot())
     yield s
     srv.stop()
 

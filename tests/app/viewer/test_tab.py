@@ -11,6 +11,7 @@ import viser
 
 from app.scene_sources import open_source
 from app.viewer.result import DetectSettings
+from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from model.detector import Detector
 
@@ -31,7 +32,7 @@ def server():
 
 @pytest.fixture
 def tab(server, detector):
-    s = ViewerTab(server, open_source(REPO / "scenes"), detector)
+    s = ViewerTab(ViewerSession(server, open_source(REPO / "scenes"), detector))
     yield s
     s.session.cancel()
     s.session.wait()
@@ -173,7 +174,7 @@ def test_bad_scene_shows_a_message_and_keeps_working(tmp_path, server, detector)
     for kind in ("pc", "pc_mask", "grasp", "grasp_prompt"):
         shutil.copytree(REPO / "scenes" / kind, tmp_path / kind)
     (tmp_path / "pc" / "synth-0-000001.npy").write_bytes(b"\x93NUMPY truncated")
-    s = ViewerTab(server, open_source(tmp_path), detector)
+    s = ViewerTab(ViewerSession(server, open_source(tmp_path), detector))
     assert not s.session.load_scene("synth-0-000001")
     assert "Could not open" in s.scenes.info.content and "synth-0-000001" in s.scenes.info.content
     assert s.session.scene.id == "synth-0-000000", "the last good scene stays"
@@ -184,8 +185,8 @@ def test_bad_scene_shows_a_message_and_keeps_working(tmp_path, server, detector)
 def test_two_sessions_keep_their_own_prompt_state(server, detector):
     source = open_source(REPO / "scenes")
     lock = threading.Lock()
-    a = ViewerTab(server, source, detector, lock)
-    b = ViewerTab(server, source, detector, lock)
+    a = ViewerTab(ViewerSession(server, source, detector, lock))
+    b = ViewerTab(ViewerSession(server, source, detector, lock))
     b.scenes.step(+1)
     a.prompt.n_slider.value, b.prompt.n_slider.value = 4, 5
     a.prompt.prompt.value = a.session.scene.prompts[0]
@@ -196,7 +197,7 @@ def test_two_sessions_keep_their_own_prompt_state(server, detector):
 
 
 def test_without_a_model_the_viewer_still_browses(server):
-    s = ViewerTab(server, open_source(REPO / "scenes"), None, detector_error="no checkpoint")
+    s = ViewerTab(ViewerSession(server, open_source(REPO / "scenes"), None, detector_error="no checkpoint"))
     assert s.session.scene is not None
     assert not s.session.detect(DetectSettings(prompt="grasp the mug"))
     assert "No model loaded" in s.results.readout.content
@@ -204,7 +205,7 @@ def test_without_a_model_the_viewer_still_browses(server):
 
 def test_partial_real_samples_open_at_the_first_scene_with_a_cloud(server, detector, samples_root):
     source = open_source(samples_root)
-    s = ViewerTab(server, source, detector)
+    s = ViewerTab(ViewerSession(server, source, detector))
     assert s.session.scene is not None and s.session.scene.points.shape[1] == 6
     no_cloud = next(i for i in source.scene_ids() if not source.dataset.files(i).pc)
     assert not s.session.load_scene(no_cloud) and "no point cloud" in s.scenes.info.content
