@@ -115,9 +115,12 @@ class ViewerSession:
             self.target.add_notification(title, body, auto_close_seconds=6.0, color=color)
 
     def download(self, name: str, data: bytes) -> None:
-        """Send a file to the browser as a download (nothing without a client)."""
+        """Save a file in the browser's downloads at once (nothing without a client).
+
+        viser's default only offers a link in a notification, which a user must then click again.
+        """
         if self.is_client:
-            self.target.send_file_download(name, data)
+            self.target.send_file_download(name, data, save_immediately=True)
 
     # -------------------------------------------------------------------------------- scenes
     def load_scene(self, scene_id: str, notify: bool = True) -> bool:

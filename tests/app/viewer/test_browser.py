@@ -1,4 +1,5 @@
-"""A real browser: headless Debian chromium renders the viewer before and after a detection.
+"""A real browser: headless Debian chromium renders the viewer before and after a detection, and a
+prompt typed into its Prompt box detects and exports as a user does it.
 
 Driven over the Chrome DevTools Protocol; nothing is downloaded (the viser client ships in its
 wheel). Screenshots go to pytest's temp folder, or to ``$LGRASP6D_SCREENSHOTS`` when set.
@@ -6,6 +7,7 @@ wheel). Screenshots go to pytest's temp folder, or to ``$LGRASP6D_SCREENSHOTS`` 
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from pathlib import Path
@@ -76,5 +78,49 @@ def test_chromium_renders_the_scene_and_the_detected_grippers(ckpt, tmp_path, ch
         finally:
             after = devtools.screenshot()
             Image.fromarray(after).save(out / "viewer-detected.png")
+    finally:
+        viewer.stop()
+
+
+PROMPT_BOX = """(() => {  // the text box just before the Detect button: the Prompt panel's first widget
+  const detect = [...document.querySelectorAll('button')].find(b => b.textContent.trim() === 'Detect');
+  const boxes = [...document.querySelectorAll('input')].filter(
+      i => i.type === 'text' && detect.compareDocumentPosition(i) & Node.DOCUMENT_POSITION_PRECEDING);
+  const box = boxes[boxes.length - 1];
+  box.focus();
+  return box === document.activeElement;
+})()"""
+
+
+def test_a_prompt_typed_in_chromium_detects_and_export_downloads_the_ranked_list(ckpt, tmp_path, chromium):
+    downloads = tmp_path / "downloads"
+    downloads.mkdir()
+    viewer = Viewer(open_source(REPO / "scenes"), Detector.from_checkpoint(ckpt, device="cpu"), port=0)
+    try:
+        devtools = chromium()
+        devtools.call("Page.enable")
+        devtools.call("Page.setDownloadBehavior", behavior="allow", downloadPath=str(downloads))  # this page's downloads
+        devtools.call("Page.navigate", url=viewer.url())
+        devtools.wait_until(lambda: any(s.scene is not None for s in list(viewer.sessions.values())), 90, "the viewer to open a scene")
+        session = next(iter(viewer.sessions.values()))
+        prompt = session.scene.prompts[1]
+        devtools.wait_until(lambda: devtools.evaluate(PROMPT_BOX) is True, 60, "the prompt box")
+        devtools.call("Input.insertText", text=prompt)  # as typed: the box's value changes in the page, viser sends it
+        for kind in ("keyDown", "keyUp"):
+            devtools.call("Input.dispatchKeyEvent", type=kind, key="Enter", code="Enter", windowsVirtualKeyCode=13)
+        devtools.wait_until(lambda: session.result is not None and session.result.settings.prompt == prompt, 120,
+                            "the typed prompt's detection")
+        sent = []
+        real = session.download
+        session.download = lambda name, data: (sent.append(name), real(name, data))
+        export = "[...document.querySelectorAll('button')].find(b => b.textContent.trim() === 'Export JSON')"
+        devtools.wait_until(lambda: devtools.evaluate(f"{export}.disabled") is False, 30, "Export JSON to be enabled")
+        devtools.evaluate(f"{export}.click()")
+        devtools.wait_until(lambda: sent, 30, "the click to reach the viewer")
+        name = f"{session.scene.id}-grasps.json"
+        devtools.wait_until(lambda: (downloads / name).is_file(), 60, "the exported file")
+        payload = json.loads((downloads / name).read_text())
+        assert payload["settings"]["prompt"] == prompt and payload["scene"] == session.scene.id
+        assert [g["rank"] for g in payload["grasps"]] == list(range(1, len(session.result.delivery.widths) + 1))
     finally:
         viewer.stop()
