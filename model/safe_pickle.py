@@ -3,7 +3,10 @@
 Grasp-Anything-6D stores grasps and prompts as pickles, and a pickle can run any code on load.
 ``loads`` admits only what those files hold (numpy arrays and dtypes, tuples, lists, dicts,
 str, bytes, numbers, bools, None); any other global, e.g. ``os.system`` in a ``__reduce__``
-payload, is refused before it is resolved, so nothing runs. ``dumps`` writes protocol 4 with the
+payload, is refused before it is resolved, so nothing runs. Before loading, every length an opcode
+claims (a string, bytes, a protocol-4 frame) is checked against the bytes that follow, and every memo
+index against the bytes before it: a corrupt field must be an error, not a multi-gigabyte
+allocation (a few flipped bytes in a prompt file once made the loader take 23 GB). ``dumps`` writes protocol 4 with the
 ``numpy.core.multiarray`` names the public samples use, so numpy 1.x readers can load our files.
 """
 
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import io
 import pickle
+import pickletools
 from typing import Any
 
 import numpy as np
@@ -63,9 +67,21 @@ def _check_plain(obj: Any, source: str, depth: int = 0) -> None:
         raise UnsafePickleError(source, f"refused {type(obj).__name__} in pickle")
 
 
+def _check_lengths(data: bytes) -> None:
+    """Walk the opcodes (no object is built): ``ValueError`` when a claimed length runs past the data."""
+    for op, arg, pos in pickletools.genops(data):  # genops itself refuses a string or bytes longer than what remains
+        if op.name == "FRAME" and arg > len(data) - pos - 9:  # 9: the FRAME opcode and its 8-byte length
+            raise ValueError(f"a frame of {arg} bytes at offset {pos} runs past the end of the data")
+        if op.name in ("PUT", "BINPUT", "LONG_BINPUT") and not 0 <= arg <= pos:
+            # every memoised object takes at least a byte before it: a larger index is corrupt, and the
+            # C unpickler would grow (and zero) its memo table to that size first
+            raise ValueError(f"memo index {arg} at offset {pos} is larger than the data before it")
+
+
 def loads(data: bytes, source: str = "<bytes>") -> Any:
     """Unpickle plain data only; ``source`` names the file in every error."""
     try:
+        _check_lengths(data)
         obj = _RestrictedUnpickler(data, source).load()
     except UnsafePickleError:
         raise

@@ -64,3 +64,24 @@ def test_plain_data_round_trips():
     back = safe_pickle.loads(safe_pickle.dumps(obj))
     np.testing.assert_array_equal(back[0], obj[0])
     assert back[1:5] == obj[1:5] and back[5] == 2.0
+
+
+@pytest.mark.parametrize("where", ["frame", "bytes", "memo"])
+def test_a_corrupt_length_field_is_an_error_not_a_huge_allocation(where):
+    """A few flipped bytes in a prompt file once made the loader take 23 GB before failing."""
+    import resource
+
+    if where == "frame":  # protocol 4 opens with a FRAME whose 8-byte length follows the 3-byte header
+        data = bytearray(safe_pickle.dumps(["Grasp the red box", "Grasp the blue mug"]))
+        assert data[2] == pickle.FRAME[0]
+        data[3:11] = (1 << 40).to_bytes(8, "little")
+    elif where == "bytes":  # BINBYTES8 claiming a terabyte
+        data = bytearray(pickle.PROTO + bytes([4]) + pickle.BINBYTES8 + (1 << 40).to_bytes(8, "little") + b"abc" + pickle.STOP)
+    else:  # a memo slot two billion entries out: the C unpickler would zero a 16 GB table to store it
+        data = bytearray(pickle.PROTO + bytes([4]) + pickle.EMPTY_LIST + pickle.LONG_BINPUT + (2**31).to_bytes(4, "little")
+                         + pickle.STOP)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(DatasetError, match="prompts.pkl"):
+        safe_pickle.loads(bytes(data), "prompts.pkl")
+    grew_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grew_mb < 100, f"the peak memory grew {grew_mb:.0f} MB"
