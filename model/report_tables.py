@@ -18,6 +18,7 @@ from model.detector import Detector
 from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_STEPS, DEFAULT_W
 from model.evaluate import evaluate
 from model.ga6d_io import Dataset
+from model.guidance import FORMS, GuidanceForm, guidance_form
 from model.pipeline import DetectRequest, Pipeline
 
 COLUMNS = ("success_rate", "cr", "cr_twin", "emd", "emd_twin", "cfr", "target_rate", "confusion_rate", "it_s")
@@ -32,8 +33,10 @@ class Run:
     label: str
     sampler: str = "ddim"
     steps: int | None = DEFAULT_STEPS
-    w: float = DEFAULT_W
+    w: float | None = None  # None: the checkpoint's scale for the form
     npg: bool = True
+    guidance: str | None = None  # None: the checkpoint's form
+    w_neg: float | None = None
     seed: int = 0
     fine_grained: bool = False
     oversample: int = DEFAULT_OVERSAMPLE
@@ -42,15 +45,29 @@ class Run:
 
     def request(self) -> DetectRequest:
         return DetectRequest(prompt="-", n=DEFAULT_N, sampler=self.sampler, steps=self.steps, w=self.w, npg=self.npg,
-                             seed=self.seed, oversample=self.oversample, repair=self.repair)
+                             guidance=self.guidance, w_neg=self.w_neg, seed=self.seed, oversample=self.oversample,
+                             repair=self.repair)
 
 
-def runs(main_steps: int = DEFAULT_STEPS) -> list[Run]:
-    """Every configuration the card reports; each row is evaluated once and shown raw and delivered."""
+SCALES = {"paper": (0.1, 0.2, 0.5, 1.0, 2.0), "cfg": (1.0, 1.25, 1.5, 2.0, 3.0), "composable": (0.5, 1.0, 1.5),
+          "perp": (0.5, 1.0, 1.5), "where": (0.5, 1.0, 3.0)}  # the scale table's values per form
+
+
+def runs(main_steps: int = DEFAULT_STEPS, form: GuidanceForm | None = None) -> list[Run]:
+    """Every configuration the card reports; each row is evaluated once and shown raw and delivered.
+
+    ``form`` is the checkpoint's guidance (what "NPG" means in the main, steps, scale and fine rows);
+    the paper's form keeps its own rows beside it.
+    """
+    form = form or guidance_form()
+    npg = f"NPG {form.describe()}"
+    paper = dict(guidance="paper", w=DEFAULT_W)
     out = [
-        Run("main", f"LGrasp6D, NPG w = {DEFAULT_W:g} (DDIM-{main_steps})", steps=main_steps),
+        Run("main", f"LGrasp6D, {npg} (DDIM-{main_steps})", steps=main_steps),
+        Run("main", f"paper's form, NPG paper w={DEFAULT_W:g} (DDIM-{main_steps})", steps=main_steps, **paper),
         Run("main", f"without NPG (DDIM-{main_steps})", steps=main_steps, npg=False),
     ]
+    out += [Run("forms", f"NPG {guidance_form(name).describe()}", steps=main_steps, guidance=name) for name in FORMS]
     out += [
         Run("delivery", "K = 1, no repair, support", npg=False, oversample=1, repair=False, evaluator=False),
         Run("delivery", "K = 1, repair, support", npg=False, oversample=1, evaluator=False),
@@ -60,10 +77,12 @@ def runs(main_steps: int = DEFAULT_STEPS) -> list[Run]:
         Run("delivery", f"K = {DEFAULT_OVERSAMPLE}, repair, evaluator", npg=False),
     ]
     out += [Run("steps", f"DDIM-{s}", steps=s) for s in (10, 20, 50, 100)] + [Run("steps", "DDPM-200", sampler="ddpm", steps=None)]
-    out += [Run("w", f"w = {w}", steps=main_steps, w=w) for w in (0.1, 0.2, 0.5, 1.0, 2.0)]
+    out += [Run("w", f"{form.name} w = {w:g}", steps=main_steps, guidance=form.name, w=w, w_neg=form.w_neg)
+            for w in SCALES[form.name]]
     for seed in (0, 1):
         out += [
-            Run("fine", f"NPG w = {DEFAULT_W:g}, seed {seed}", steps=main_steps, seed=seed, fine_grained=True),
+            Run("fine", f"{npg}, seed {seed}", steps=main_steps, seed=seed, fine_grained=True),
+            Run("fine", f"paper w={DEFAULT_W:g}, seed {seed}", steps=main_steps, seed=seed, fine_grained=True, **paper),
             Run("fine", f"without NPG, seed {seed}", steps=main_steps, npg=False, seed=seed, fine_grained=True),
         ]
     return out
@@ -82,7 +101,7 @@ def run_all(
     with_evaluator = Pipeline(detector)
     plain = Pipeline(copy.copy(detector))
     plain.detector.evaluator = None
-    for run in runs():
+    for run in runs(form=detector.default_form):
         if only and run.table not in only:
             continue
         res = evaluate(
@@ -101,8 +120,9 @@ def _cell(value: float | None) -> str:
 
 def markdown(results: list[tuple[Run, dict]]) -> str:
     """One Markdown table per group: each configuration's raw samples (the paper's protocol) and delivered grasps."""
-    titles = {"main": "Main table", "delivery": "Delivered grasps: candidates (K), repair, ranking (without NPG)",
-              "steps": f"Sampling steps (NPG, w = {DEFAULT_W:g})", "w": "Guidance scale",
+    titles = {"main": "Main table", "forms": "Guidance forms (each at its default scales)",
+              "delivery": "Delivered grasps: candidates (K), repair, ranking (without NPG)",
+              "steps": "Sampling steps (NPG as the checkpoint records)", "w": "Guidance scale",
               "fine": "Fine-grained subset (same-category distractor)"}
     lines: list[str] = []
     for table, title in titles.items():

@@ -13,6 +13,7 @@ from model.checkpoint import CheckpointError, save_checkpoint
 from model.detector import Detection, Detector, Progress, _shared_encoder
 from model.diffusion import Cancelled
 from model.errors import InputError, LGrasp6DError
+from model.guidance import guidance_form
 from model.ga6d_io import Dataset
 from model.grasp import normalize_width, poses_to_vectors
 from model.network import LGrasp6DNet
@@ -224,3 +225,26 @@ def test_the_default_guidance_comes_from_the_checkpoint(tmp_path, points):
     assert not np.allclose(default.poses, off.detect(points, PROMPT, seed=1, npg=True, **FAST).poses)
     with pytest.raises(CheckpointError, match="sampling.npg"):
         Detector.from_checkpoint(save_checkpoint(tmp_path / "bad.pt", state, {**cfg, "sampling": {"npg": "no"}}, "minilm"))
+
+
+def test_the_checkpoint_says_what_npg_on_means(tmp_path, points):
+    cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}
+    state = LGrasp6DNet(384).state_dict()
+    det = Detector.from_checkpoint(save_checkpoint(tmp_path / "cfg.pt", state, {**cfg, "sampling": {"guidance": "cfg", "w": 2.0}}, "minilm"))
+    assert det.default_form == guidance_form("cfg", 2.0)
+    assert det.form(w=1.0) == guidance_form("cfg", 1.0), "a scale alone applies to the checkpoint's form"
+    assert det.form("paper") == guidance_form("paper"), "another form brings its own default scale"
+    recorded = det.detect(points, PROMPT, seed=1, npg=True, **FAST)
+    named = det.detect(points, PROMPT, seed=1, npg=True, guidance="cfg", w=2.0, **FAST)
+    np.testing.assert_array_equal(recorded.poses, named.poses)
+    with pytest.raises(InputError, match="anchor"):
+        det.detect(points, PROMPT, seed=1, npg=True, guidance="where", **FAST)  # this network has no anchor
+    for bad in ({"guidance": "loud"}, {"guidance": "cfg", "w_neg": 1.0}, {"w": "high"}):
+        with pytest.raises(CheckpointError, match="guidance"):
+            Detector.from_checkpoint(save_checkpoint(tmp_path / "bad.pt", state, {**cfg, "sampling": bad}, "minilm"))
+    assert Detector.from_checkpoint(save_checkpoint(tmp_path / "mix.pt", LGrasp6DNet(384, local_tokens=True, anchor="mixture").state_dict(),
+                                                    {**cfg, "anchor": "mixture", "local_tokens": True, "representation": "centred"},
+                                                    "minilm")).net.anchor == "mixture"
+    with pytest.raises(CheckpointError, match="anchor"):
+        Detector.from_checkpoint(save_checkpoint(tmp_path / "odd.pt", LGrasp6DNet(384, local_tokens=True, anchor="mean").state_dict(),
+                                                 {**cfg, "anchor": "median", "local_tokens": True, "representation": "centred"}, "minilm"))

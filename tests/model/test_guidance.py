@@ -86,21 +86,26 @@ def test_the_where_form_needs_an_anchored_network():
         GuidedEps(net, ctx, Guidance(torch.randn(32), torch.randn(1, 32)), guidance_form("where"))
 
 
-@pytest.mark.skipif(not (REPO / "checkpoints" / "lgrasp6d-minilm.pt").is_file(), reason="the shipped checkpoint is not in this checkout")
-def test_the_paper_form_reproduces_the_sampler_before_guidance_forms():
-    """Grasps from the commit before this change (e08a620), same checkpoint, scene, prompt and seed."""
+def test_the_paper_form_reproduces_the_sampler_before_guidance_forms(tmp_path):
+    """Grasps from the commit before this change (e08a620): the same seeded random anchored network
+    (the shipped architecture), scene, prompt and sampling seed, with and without guidance."""
     from app.scene_sources import open_source
+    from model.checkpoint import save_checkpoint
     from model.detector import Detector
 
-    golden = np.load(GOLDEN)
-    det = Detector.from_checkpoint(REPO / "checkpoints" / "lgrasp6d-minilm.pt", device="cpu")
+    torch.manual_seed(0)
+    net = LGrasp6DNet(384, local_tokens=True, anchor=True)
+    config = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized", "representation": "centred",
+              "local_tokens": True, "anchor": True, "eps_clip": None}
+    det = Detector.from_checkpoint(save_checkpoint(tmp_path / "anchored.pt", net.state_dict(), config, "minilm"), device="cpu")
     assert det.default_form.name == "paper" and det.default_form.w == 0.2
+    golden = np.load(GOLDEN)
     scene = open_source(REPO / "scenes").load("synth-0-000000")
     assert str(golden["prompt"]) == scene.prompts[0]
     for npg in (True, False):
         got = det.detect(scene.points, scene.prompts[0], n=16, steps=10, seed=3, npg=npg, guidance="paper").vectors
-        # bit for bit on the machine that made the file; 1e-6 allows another CPU's float kernels
-        np.testing.assert_allclose(got, golden[f"vectors_npg{int(npg)}"], rtol=0, atol=1e-6)
+        # bit for bit in the process that made the file (checked); 1e-5 allows another thread count or CPU kernels
+        np.testing.assert_allclose(got, golden[f"vectors_npg{int(npg)}"], rtol=0, atol=1e-5)
 
 
 def _mixture_context(positions: torch.Tensor, dim: int = 32) -> SceneContext:

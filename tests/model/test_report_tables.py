@@ -2,6 +2,7 @@ from pathlib import Path
 
 from app.cli import main
 from model.checkpoint import save_checkpoint
+from model.guidance import guidance_form
 from model.network import LGrasp6DNet
 from model.report_tables import markdown, runs
 
@@ -10,13 +11,19 @@ SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 def test_every_table_the_card_needs_is_configured():
     labels = {(r.table, r.label) for r in runs()}
-    assert {t for t, _ in labels} == {"main", "delivery", "steps", "w", "fine"}
+    assert {t for t, _ in labels} == {"main", "forms", "delivery", "steps", "w", "fine"}
+    assert {r.guidance for r in runs() if r.table == "forms"} == {"paper", "cfg", "composable", "perp", "where"}
+    assert any(r.guidance == "paper" and r.w == 0.2 for r in runs() if r.table == "main"), "the paper's form keeps its rows"
     delivery = [r for r in runs() if r.table == "delivery"]
     assert {(r.oversample, r.repair, r.evaluator) for r in delivery} >= {(1, False, False), (1, True, False), (4, True, True)}
-    assert {r.w for r in runs() if r.table == "w"} == {0.1, 0.2, 0.5, 1.0, 2.0}
+    assert {r.w for r in runs() if r.table == "w"} == {0.1, 0.2, 0.5, 1.0, 2.0}  # the paper form's scales by default
+    cfg = guidance_form("cfg")
+    assert {(r.guidance, r.w) for r in runs(form=cfg) if r.table == "w"} == {("cfg", w) for w in (1.0, 1.25, 1.5, 2.0, 3.0)}
+    assert runs(form=cfg)[0].label == "LGrasp6D, NPG cfg w=1.5 (DDIM-20)"
     assert [(r.sampler, r.steps) for r in runs() if r.table == "steps"] == [("ddim", 10), ("ddim", 20), ("ddim", 50), ("ddim", 100), ("ddpm", None)]
     fine = [r for r in runs() if r.table == "fine"]
-    assert {(r.npg, r.seed) for r in fine} == {(True, 0), (False, 0), (True, 1), (False, 1)} and all(r.fine_grained for r in fine)
+    assert {(r.npg, r.guidance, r.seed) for r in fine} == {(n, g, s) for s in (0, 1) for n, g in ((True, None), (True, "paper"), (False, None))}
+    assert all(r.fine_grained for r in fine)
 
 
 def test_markdown_marks_missing_metrics():
@@ -24,8 +31,8 @@ def test_markdown_marks_missing_metrics():
     values = {"cr": 0.5, "emd": 0.4, "cfr": None, "it_s": 0.3, "target_rate": 0.7, "confusion_rate": 0.1}
     raw = {**values, "success_rate": 0.25}
     text = markdown([(run, {**values, "success_rate": 0.6, "pairs": 3, "raw": raw})])
-    assert "| LGrasp6D, NPG w = 0.2 (DDIM-20) | delivered | 0.6000 | 0.5000 | — | 0.4000 | — | — | 0.7000 | 0.1000 | 0.3000 | 3 |" in text
-    assert "| LGrasp6D, NPG w = 0.2 (DDIM-20) | raw | 0.2500 | 0.5000 |" in text
+    assert "| LGrasp6D, NPG paper w=0.2 (DDIM-20) | delivered | 0.6000 | 0.5000 | — | 0.4000 | — | — | 0.7000 | 0.1000 | 0.3000 | 3 |" in text
+    assert "| LGrasp6D, NPG paper w=0.2 (DDIM-20) | raw | 0.2500 | 0.5000 |" in text
 
 
 def test_cli_writes_markdown_and_json(tmp_path, capsys):
