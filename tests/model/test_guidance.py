@@ -142,3 +142,31 @@ def test_the_mixture_anchor_with_zero_residual_samples_the_mixture():
     g = sample(net, s, ctx, torch.zeros(32), 500, sampler="ddpm", npg=False, generator=torch.Generator().manual_seed(1))
     torch.testing.assert_close(g[:, CENTRE].mean(0), 0.5 * means[0] + 0.25 * (means[1] + means[2]), rtol=0, atol=0.03)
     assert torch.cdist(g[:, CENTRE], means).min(1).values.median() > 0.4, "no grasp lands on a token under the mean prior"
+
+
+SHIPPED = REPO / "checkpoints" / "lgrasp6d-minilm.pt"
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason="the shipped checkpoint is not in this checkout")
+def test_naming_the_look_alike_as_a_negative_moves_grasps_off_it():
+    """Demo scene synth-0-000010 holds a small and a large grey bottle: "not the large one" must help."""
+    from app.scene_sources import open_source
+    from model.detector import Detector
+    from model.metrics import grasp_landing
+
+    det = Detector.from_checkpoint(SHIPPED, device="cpu")
+    scene = open_source(REPO / "scenes").load("synth-0-000010")
+    asked, other = scene.prompts  # "Get the small grey bottle", "Pick up the large grey bottle"
+    assert asked.endswith("small grey bottle") and other.endswith("large grey bottle")
+
+    def on_other(**kw) -> float:
+        shares = []
+        for seed in (0, 1, 2):
+            d = det.detect(scene.points, asked, n=64, seed=seed, **kw)
+            shares.append(grasp_landing(scene.points[:, :3], scene.masks, 0, d.poses, d.widths)[1].mean())
+        return float(np.mean(shares))
+
+    plain = on_other(npg=False)
+    named = on_other(npg=True, negatives=[other], negative_mode="user")
+    assert plain > 0.05, "the look-alike draws grasps without guidance (else the test shows nothing)"
+    assert named < 0.5 * plain, f"grasps on the named negative: {named:.3f} with it, {plain:.3f} without"
