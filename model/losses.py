@@ -87,10 +87,8 @@ def training_loss(
     device = g0.device
     if context is None:
         context = net.encode_scene(points, generator=generator)
-    t = torch.randint(1, schedule.T + 1, (B, G), generator=generator, device=generator_device(generator, device)).to(device)
-    noise = gaussian((B, G, GRASP_DIM), generator, device, g0.dtype)
+    t, noise, g_t = _noised(schedule, g0, generator)
     keep = (torch.rand((B, G, 1), generator=generator, device=generator_device(generator, device)) >= p_uncond).to(device)
-    g_t = schedule.q_sample(g0, t, noise)
     grounded = token_targets is not None and ground_weight > 0
     out = net.predict_noise(g_t, t, text.unsqueeze(1), context, text_mask=keep.to(text.dtype), with_attention=grounded)
     eps, attention = out if grounded else (out, None)
@@ -100,9 +98,7 @@ def training_loss(
         wanted = token_targets.unsqueeze(1).expand(-1, G, -1)  # (B, G, n)
         if token_any is not None:
             wanted = torch.where(keep, wanted, token_any.unsqueeze(1))
-        mass = (attention.mean(1) * wanted.to(attention.dtype)).sum(-1)  # (B, G)
-        rows = wanted.any(-1) & (keep.squeeze(-1) | (token_any is not None))
-        ground_loss = -torch.log(mass[rows].clamp_min(1e-6)).mean() if bool(rows.any()) else mass.sum() * 0.0
+        ground_loss = _grounding(attention, wanted, wanted.any(-1) & (keep.squeeze(-1) | (token_any is not None)))
 
     predicted = net.negative_embedding(context, text)  # (B, D)
     dist = (predicted.unsqueeze(1) - negatives).pow(2).sum(-1)  # (B, M)
@@ -129,12 +125,8 @@ def _negative_branch(
     generator: torch.Generator | None, ground_weight: float,
 ) -> tuple[torch.Tensor, torch.Tensor | None]:
     """Noise loss (and attention grounding) of the other objects' grasps under the learned negative ``(B, D)``."""
-    g0 = other.grasps
-    B, G, _ = g0.shape
-    device = g0.device
-    t = torch.randint(1, schedule.T + 1, (B, G), generator=generator, device=generator_device(generator, device)).to(device)
-    noise = gaussian((B, G, GRASP_DIM), generator, device, g0.dtype)
-    g_t = schedule.q_sample(g0, t, noise)
+    G = other.grasps.shape[1]
+    t, noise, g_t = _noised(schedule, other.grasps, generator)
     grounded = other.tokens is not None and ground_weight > 0
     out = net.predict_noise(g_t, t, negative.unsqueeze(1), context, with_attention=grounded)
     eps, attention = out if grounded else (out, None)
@@ -142,8 +134,22 @@ def _negative_branch(
     loss = ((eps - noise) ** 2)[rows].mean()
     ground = None
     if grounded:
-        wanted = other.tokens.unsqueeze(1).expand(-1, G, -1)
-        mass = (attention.mean(1) * wanted.to(attention.dtype)).sum(-1)  # (B, G)
-        keep = rows & other.tokens.any(-1)
-        ground = -torch.log(mass[keep].clamp_min(1e-6)).mean() if bool(keep.any()) else mass.sum() * 0.0
+        counted = (rows & other.tokens.any(-1)).unsqueeze(1).expand(-1, G)  # (B, G)
+        ground = _grounding(attention, other.tokens.unsqueeze(1).expand(-1, G, -1), counted)
     return loss, ground
+
+
+def _noised(schedule: Schedule, g0: torch.Tensor,
+            generator: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A step t in 1..T and noise per grasp of ``g0`` ``(B, G, 7)``, and the noised grasps."""
+    B, G, _ = g0.shape
+    t = torch.randint(1, schedule.T + 1, (B, G), generator=generator, device=generator_device(generator, g0.device)).to(g0.device)
+    noise = gaussian((B, G, GRASP_DIM), generator, g0.device, g0.dtype)
+    return t, noise, schedule.q_sample(g0, t, noise)
+
+
+def _grounding(attention: torch.Tensor, wanted: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+    """Mean ``-log`` of the head-averaged attention mass (``attention`` ``(B, heads, G, n)``) on the
+    ``wanted`` tokens ``(B, G, n)``, over the queries in ``rows`` ``(B, G)``; zero (with a graph) when none."""
+    mass = (attention.mean(1) * wanted.to(attention.dtype)).sum(-1)  # (B, G)
+    return -torch.log(mass[rows].clamp_min(1e-6)).mean() if bool(rows.any()) else mass.sum() * 0.0
