@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import math
 import os
 import threading
 import time
@@ -299,16 +298,22 @@ class Detector:
         """Whether a request uses negative guidance: ``npg`` when given, else the checkpoint's default."""
         return self.default_npg if npg is None else bool(npg)
 
-    def form(self, name: str | None = None, w: float | None = None, w_neg: float | None = None) -> GuidanceForm:
+    def form(self, name: str | None = None, w: float | None = None, w_neg: float | None = None, *,
+             npg: bool = False) -> GuidanceForm:
         """The guidance form a request means: the checkpoint's form and scales for what it leaves out.
 
         A request naming another form gets that form's own default scales (a ``w`` for ``paper``
-        means nothing for ``cfg``).
+        means nothing for ``cfg``). With ``npg`` the form is about to guide: one that acts on the
+        anchor is refused for a network without one.
         """
         d = self.default_form
         if name is None or name == d.name:
-            return guidance_form(d.name, d.w if w is None else w, d.w_neg if w_neg is None else w_neg)
-        return guidance_form(name, w, w_neg)
+            form = guidance_form(d.name, d.w if w is None else w, d.w_neg if w_neg is None else w_neg)
+        else:
+            form = guidance_form(name, w, w_neg)
+        if npg and form.edits_attention and not self.net.anchor:
+            raise InputError(f"guidance form {form.name!r} acts on the anchor; this checkpoint has none")
+        return form
 
     # -- conversions ------------------------------------------------------------------------------
     def _to_grasps(self, g: torch.Tensor, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -403,13 +408,7 @@ class Detector:
         total_steps = self.check_request(prompt, n, sampler, steps, every)
         steps = None if sampler == "ddpm" else total_steps
         pts = _check_points(points)
-        for name, value in (("guidance scale w", w), ("negative strength w_neg", w_neg)):
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float, np.floating))
-                                      or not math.isfinite(value)):
-                raise InputError(f"{name} must be a finite number, got {value!r}")
-        form = self.form(guidance, w, w_neg)
-        if npg and form.edits_attention and not self.net.anchor:
-            raise InputError(f"guidance form {form.name!r} acts on the anchor; this checkpoint has none")
+        form = self.form(guidance, w, w_neg, npg=npg)
         negatives = list(negatives)
         if any(not isinstance(p, str) or not p.strip() for p in negatives):
             raise InputError("a negative prompt is empty")

@@ -21,8 +21,10 @@ saw). ``w`` is each form's main scale, ``w_neg`` the separate negative strength 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from model.defaults import DEFAULT_GUIDANCE, GUIDANCE_SCALES
@@ -61,17 +63,20 @@ def guidance_form(name: str | None = None, w: float | None = None, w_neg: float 
     if name not in GUIDANCE_SCALES:
         raise InputError(f"unknown guidance form {name!r} ({', '.join(FORMS)})")
     default_w, default_neg = GUIDANCE_SCALES[name]
-    w = default_w if w is None else float(w)
-    if not (w == w and abs(w) < 1e6):  # finite
-        raise InputError(f"guidance scale w must be a finite number, got {w}")
+    w = default_w if w is None else _scale("guidance scale w", w)
     if default_neg is None:
         if w_neg is not None:
             raise InputError(f"guidance form {name!r} has no separate negative strength (w_neg)")
     else:
-        w_neg = default_neg if w_neg is None else float(w_neg)
-        if not (w_neg == w_neg and abs(w_neg) < 1e6):
-            raise InputError(f"negative strength w_neg must be a finite number, got {w_neg}")
+        w_neg = default_neg if w_neg is None else _scale("negative strength w_neg", w_neg)
     return GuidanceForm(name, w, w_neg)
+
+
+def _scale(what: str, value: object) -> float:
+    """``value`` as a finite float; a bool, a string or a non-finite number is an :class:`InputError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(value):
+        raise InputError(f"{what} must be a finite number, got {value!r}")
+    return float(value)
 
 
 def combine(form: GuidanceForm, e0: torch.Tensor | None, et: torch.Tensor, en: torch.Tensor) -> torch.Tensor:

@@ -288,9 +288,7 @@ class Pipeline:
             raise InputError(f"oversample must be an integer >= 1, got {k!r}")
         npg = det.guidance(request.npg)
         mode = request.resolved_negative_mode(npg)
-        form = det.form(request.guidance, request.w, request.w_neg)
-        if npg and form.edits_attention and not det.net.anchor:
-            raise InputError(f"guidance form {form.name!r} acts on the anchor; this checkpoint has none")
+        det.form(request.guidance, request.w, request.w_neg, npg=npg)  # refuses scales or a form this model cannot use
         if request.negatives and not npg:
             raise InputError("negative prompts need negative guidance; turn negative guidance on")
         if npg and mode in ("user", "both") and not request.negatives:
