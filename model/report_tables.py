@@ -49,6 +49,10 @@ class Run:
                              repair=self.repair)
 
 
+TABLES = {"main": "Main table", "forms": "Guidance forms (each at its default scales)",
+          "delivery": "Delivered grasps: candidates (K), repair, ranking (without NPG)",
+          "steps": "Sampling steps (NPG as the checkpoint records)", "w": "Guidance scale",
+          "fine": "Fine-grained subset (same-category distractor)"}  # every table the card reports, in order
 SCALES = {"paper": (0.1, 0.2, 0.5, 1.0, 2.0), "cfg": (1.0, 1.25, 1.5, 2.0, 3.0), "composable": (0.5, 1.0, 1.5),
           "perp": (0.5, 1.0, 1.5), "where": (0.5, 1.0, 3.0)}  # the scale table's values per form
 
@@ -120,12 +124,8 @@ def _cell(value: float | None) -> str:
 
 def markdown(results: list[tuple[Run, dict]]) -> str:
     """One Markdown table per group: each configuration's raw samples (the paper's protocol) and delivered grasps."""
-    titles = {"main": "Main table", "forms": "Guidance forms (each at its default scales)",
-              "delivery": "Delivered grasps: candidates (K), repair, ranking (without NPG)",
-              "steps": "Sampling steps (NPG as the checkpoint records)", "w": "Guidance scale",
-              "fine": "Fine-grained subset (same-category distractor)"}
     lines: list[str] = []
-    for table, title in titles.items():
+    for table, title in TABLES.items():
         rows = [(r, res) for r, res in results if r.table == table]
         if not rows:
             continue

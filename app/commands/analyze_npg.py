@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from app.commands.sample import add_form_arguments
 from model.default_checkpoint import resolve_checkpoint
 from model.atomic import write_atomic
 from model.defaults import DEFAULT_STEPS
-from model.guidance import FORMS
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.npg_analysis import SETTINGS, NPGAnalysis, embed_tsne, format_counts, sample_npg_sets
@@ -111,9 +111,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="the PNG to write")
     parser.add_argument("--n", type=int, default=1000, help="grasps per object and setting (default 1000)")
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"DDIM steps (default {DEFAULT_STEPS})")
-    parser.add_argument("--guidance", choices=FORMS, help="guidance form of the 'with NPG' set (default: the checkpoint's)")
-    parser.add_argument("--w", type=float, help="its guidance scale (default: the checkpoint's, else the form's)")
-    parser.add_argument("--w-neg", type=float, help="negative strength of the composable and perp forms")
+    add_form_arguments(parser)  # the 'with NPG' set's form and scales
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (object i uses seed + i) and t-SNE random_state")
     parser.add_argument(
         "--prompt",

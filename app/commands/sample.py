@@ -16,13 +16,19 @@ from model.ga6d_io import Dataset
 from model.guidance import FORMS
 from model.pipeline import DetectRequest, Delivery, Pipeline
 
+
 def add_guidance_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--npg`` / ``--no-npg`` into ``args.npg``; neither leaves None: the checkpoint's choice."""
+    """``--npg`` / ``--no-npg`` into ``args.npg`` (neither leaves None: the checkpoint's choice), and the form's options."""
     guidance = parser.add_mutually_exclusive_group()
     guidance.add_argument("--no-npg", dest="npg", action="store_false", default=None,
                           help="plain conditional model, no negative prompt guidance")
     guidance.add_argument("--npg", dest="npg", action="store_true",
                           help="negative prompt guidance (default: the checkpoint's choice, see MODEL_CARD.md)")
+    add_form_arguments(parser)
+
+
+def add_form_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--guidance FORM``, ``--w``, ``--w-neg``: what guidance means when it is on (None each: the checkpoint's)."""
     parser.add_argument("--guidance", choices=FORMS, metavar="FORM",
                         help=f"guidance form: {', '.join(FORMS)} (default: the checkpoint's; see model/guidance.py)")
     parser.add_argument("--w", type=float, help="the form's guidance scale (default: the checkpoint's for its form, "

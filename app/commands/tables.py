@@ -11,7 +11,7 @@ from model.default_checkpoint import resolve_checkpoint
 from model.atomic import write_atomic
 from model.detector import Detector
 from model.ga6d_io import Dataset
-from model.report_tables import markdown, run_all
+from model.report_tables import TABLES, markdown, run_all
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", required=True, help="a held-out Grasp-Anything-6D folder (e.g. lgrasp6d synth --seed 2)")
     parser.add_argument("--split", choices=("test", "train", "all"), default="all", help="pairs to use (default all: the folder is held out)")
     parser.add_argument("--max-pairs", type=int, default=None, metavar="K", help="first K scene-prompt pairs only")
-    parser.add_argument("--only", action="append", choices=("main", "forms", "delivery", "steps", "w", "fine"), help="just these tables (repeatable)")
+    parser.add_argument("--only", action="append", choices=tuple(TABLES), help="just these tables (repeatable)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     parser.add_argument("--out", help="write the Markdown tables here (and FILE.json beside it)")
 

@@ -61,8 +61,8 @@ async def detect(request: Request, state: State) -> DetectResponse:
     params, points, mask = await _params_and_points(state, request)
     job_request = DetectRequest(
         prompt=params.prompt, n=params.n, sampler=params.sampler, steps=None if params.sampler == "ddpm" else params.steps,
-        w=params.w, npg=params.npg, guidance=params.guidance, w_neg=params.w_neg, negatives=tuple(params.negatives), seed=params.seed, raw=params.raw,
-        oversample=params.oversample, repair=params.repair,
+        w=params.w, npg=params.npg, guidance=params.guidance, w_neg=params.w_neg, negatives=tuple(params.negatives),
+        seed=params.seed, raw=params.raw, oversample=params.oversample, repair=params.repair,
     )
     state.pipeline.validate(job_request)
 
