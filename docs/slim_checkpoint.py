@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from model.checkpoint import load_checkpoint, save_checkpoint
+from model.checkpoint import load_checkpoint, save_checkpoint, with_evaluator
 from model.guidance import FORMS, guidance_form
 from model.network import ANCHOR_MODES
 
@@ -48,8 +48,6 @@ def main(argv: list[str] | None = None) -> int:
     evaluator = load_checkpoint(args.evaluator_from).get("evaluator") if args.evaluator_from else state.get("evaluator")
     path = save_checkpoint(args.dst, state["model"], config, state["text_encoder"], step=state["step"])
     if evaluator is not None:
-        from model.checkpoint import with_evaluator
-
         with_evaluator(path, path, evaluator)
     print(f"{path}: step {state['step']}, sampling {sampling}, anchor {config.get('anchor')}, "
           f"evaluator {'yes' if evaluator is not None else 'no'}, {path.stat().st_size / 2**20:.1f} MB")
