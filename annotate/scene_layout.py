@@ -101,7 +101,7 @@ def choose_objects(rng: np.random.Generator) -> tuple[list[SceneObject], bool]:
     return objects, distractor
 
 
-def _in_view(points_world: np.ndarray, world_to_camera: np.ndarray, K: np.ndarray, margin: float) -> bool:
+def in_view(points_world: np.ndarray, world_to_camera: np.ndarray, K: np.ndarray, margin: float) -> bool:
     p = points_world @ world_to_camera[:3, :3].T + world_to_camera[:3, 3]
     if (p[:, 2] <= 0.1).any():
         return False
@@ -132,7 +132,7 @@ def place_objects(
             pose = trimesh.transformations.rotation_matrix(yaw, [0, 0, 1])
             pose[:2, 3] = xy
             world_corners = corners @ pose[:3, :3].T + pose[:3, 3]
-            if not _in_view(world_corners, w2c, K, margin=12):
+            if not in_view(world_corners, w2c, K, margin=12):
                 continue
             clearance = rng.uniform(0.015, 0.05)
             if placed and manager.min_distance_single(obj.mesh, transform=pose) < clearance:

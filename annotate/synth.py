@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from annotate import ga2d_io
 from annotate.antipodal import sample_object_grasps
+from annotate.ga6d_style import STYLES, close_up, generated_colours, lift_frame, lift_object, monocular_depth
 from annotate.grasp_checks import GraspChecker, surface_samples
 from annotate.prompts import TEMPLATES, noun_phrases
 from annotate.rect_grasps import sample_rect_grasps
@@ -34,14 +35,18 @@ MIN_OBJECT_GRASPS = 10
 MIN_OBJECTS = 2
 
 
-def scene_id(seed: int, index: int) -> str:
-    """Stable id ``synth-<seed>-<index:06d>`` (hyphens only, so ``{scene}_{i}`` parses)."""
-    return f"synth-{seed}-{index:06d}"
+PREFIX = {"tabletop": "synth", "ga6d": "ga6d"}  # scene ids of each style (annotate.ga6d_style.STYLES)
 
 
-def scene_rng(seed: int, index: int) -> np.random.Generator:
-    """The scene's own generator: depends on (seed, index) only."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed), int(index)]))
+def scene_id(seed: int, index: int, style: str = "tabletop") -> str:
+    """Stable id ``synth-<seed>-<index:06d>`` (``ga6d-…`` for that style; hyphens only, so ``{scene}_{i}`` parses)."""
+    return f"{PREFIX[style]}-{seed}-{index:06d}"
+
+
+def scene_rng(seed: int, index: int, style: str = "tabletop") -> np.random.Generator:
+    """The scene's own generator: depends on (seed, index, style) only; the styles draw different layouts."""
+    key = [int(seed), int(index)] + ([] if style == "tabletop" else [STYLES.index(style)])
+    return np.random.default_rng(np.random.SeedSequence(key))
 
 
 @dataclass
@@ -62,8 +67,10 @@ class SynthScene:
     truth: list[ga6d_io.Grasps] = field(default_factory=list)
 
 
-def _attempt(sid: str, rng: np.random.Generator, with_2d: bool) -> SynthScene | None:
+def _attempt(sid: str, rng: np.random.Generator, with_2d: bool, style: str = "tabletop") -> SynthScene | None:
     layout = sample_layout(rng)
+    if style == "ga6d":
+        layout = close_up(layout, rng)
     geometry = SceneGeometry.from_layout(layout)
     renderer = Renderer(geometry)
     cloud = renderer.point_cloud(rng)
@@ -73,6 +80,8 @@ def _attempt(sid: str, rng: np.random.Generator, with_2d: bool) -> SynthScene | 
         phrases = noun_phrases([p.obj for p in layout.objects], rng)
     except InputError:
         return None
+    if style == "ga6d":
+        return _lifted_attempt(sid, rng, layout, renderer, samples, checker, phrases)
     labelled, grasps = [], []
     for i, mesh in enumerate(geometry.meshes):
         poses, widths = sample_object_grasps(i, mesh, checker, rng)
@@ -94,12 +103,44 @@ def _attempt(sid: str, rng: np.random.Generator, with_2d: bool) -> SynthScene | 
     return scene
 
 
-def generate_scene(seed: int, index: int, with_2d: bool = False, max_attempts: int = 20) -> SynthScene:
+def _lifted_attempt(sid, rng, layout, renderer, samples, checker, phrases) -> SynthScene | None:
+    """The Grasp-Anything-6D recipe: exact 2D layout, monocular depth, full frame lifted, grasps by our lifter."""
+    image, depth, label_image = renderer.image()
+    objects = [i for i in range(len(layout.objects)) if (label_image == i).any()]
+    rects, truth = {}, {}
+    for i in objects:
+        r, poses, widths = sample_rect_grasps(i, renderer, label_image, samples[i], checker, rng)
+        rects[i] = np.concatenate([np.ones((len(r), 1)), r], 1)
+        truth[i] = ga6d_io.Grasps(poses, widths)
+    mono = monocular_depth(depth, label_image, rng)
+    colours = generated_colours(image, label_image, rng)
+    masks2d = {i: label_image == i for i in objects}
+    points, masks3d, collider = lift_frame(sid, colours, mono, masks2d)
+    labelled, grasps = [], []
+    for i in objects:
+        if not masks3d[i].any() or len(rects[i]) < MIN_OBJECT_GRASPS:
+            continue
+        lifted = lift_object(points, masks3d[i], rects[i], mono, masks2d[i], collider)
+        if len(lifted.grasps.widths) >= MIN_OBJECT_GRASPS:
+            labelled.append(i)
+            grasps.append(lifted.grasps)
+    if len(labelled) < MIN_OBJECTS:
+        return None
+    prompts = [str(rng.choice(TEMPLATES)).format(phrases[i]) for i in labelled]
+    return SynthScene(
+        sid, layout, points, [masks3d[i] for i in labelled], grasps, prompts, labelled, image=colours, depth=mono,
+        image_masks=[masks2d[i] for i in labelled], rects=[rects[i] for i in labelled], truth=[truth[i] for i in labelled],
+    )
+
+
+def generate_scene(seed: int, index: int, with_2d: bool = False, max_attempts: int = 20, style: str = "tabletop") -> SynthScene:
     """Generate scene ``index`` of run ``seed``; redraws (from the same generator) until >= 2 objects are labelled."""
-    rng = scene_rng(seed, index)
-    sid = scene_id(seed, index)
+    if style not in STYLES:
+        raise InputError(f"unknown scene style {style!r}; choose one of {', '.join(STYLES)}")
+    rng = scene_rng(seed, index, style)
+    sid = scene_id(seed, index, style)
     for _ in range(max_attempts):
-        scene = _attempt(sid, rng, with_2d)
+        scene = _attempt(sid, rng, with_2d, style)
         if scene is not None:
             return scene
     raise LGrasp6DError(f"scene {sid}: no layout with {MIN_OBJECTS} graspable objects in {max_attempts} attempts")
@@ -147,9 +188,11 @@ def _limit_threads() -> None:
     torch.set_num_threads(1)
 
 
-def _job(args: tuple[str, int, int, bool]) -> SceneStats:
-    out, seed, index, with_2d = args
-    scene = generate_scene(seed, index, with_2d)
+def _job(args: tuple[str, int, int, bool, str]) -> SceneStats:
+    out, seed, index, with_2d, style = args
+    scene = generate_scene(seed, index, with_2d, style=style)
+    if not with_2d:
+        scene.image = None  # the ga6d style renders the 2D part anyway; it is written only when asked for
     write_synth_scene(out, scene)
     return SceneStats(
         scene.id,
@@ -188,7 +231,7 @@ class SynthReport:
 
 def synthesize(
     out: str | os.PathLike, scenes: int, seed: int, workers: int = 1, with_2d: bool = False, progress: bool = True,
-    first: int = 0,
+    first: int = 0, style: str = "tabletop",
 ) -> SynthReport:
     """Generate scenes ``first .. first+scenes-1`` of run ``seed`` into ``out`` with ``workers`` processes.
 
@@ -203,9 +246,11 @@ def synthesize(
         raise LGrasp6DError("--seed must be a non-negative integer")
     if workers < 1:
         raise LGrasp6DError("--workers must be at least 1")
+    if style not in STYLES:
+        raise InputError(f"--style must be one of {', '.join(STYLES)}, got {style!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(str(out), seed, i, with_2d) for i in range(first, first + scenes)]
+    jobs = [(str(out), seed, i, with_2d, style) for i in range(first, first + scenes)]
     start = time.perf_counter()
     bar = tqdm(total=scenes, desc="synth", unit="scene", disable=not progress, file=sys.stderr)
     stats: list[SceneStats] = []

@@ -1,4 +1,8 @@
-"""``lgrasp6d synth --out DIR --scenes N --seed S [--first I] [--workers K] [--grasp-anything-2d]``: synthetic tabletops with grasps."""
+"""``lgrasp6d synth --out DIR --scenes N --seed S [--first I] [--workers K] [--style tabletop|ga6d] [--grasp-anything-2d]``.
+
+Synthetic scenes with grasps: ray-cast tabletops (``tabletop``), or scenes built the way
+Grasp-Anything-6D was, through a monocular depth estimate and our lifting (``ga6d``).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import argparse
 import os
 import sys
 
+from annotate.ga6d_style import STYLES
 from annotate.synth import scene_id, synthesize
 from model.ga6d_io import Dataset
 from model.errors import LGrasp6DError
@@ -18,6 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="run seed; the same seed gives the same bytes (default 0)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1); output does not depend on it")
     parser.add_argument(
+        "--style", choices=STYLES, default="tabletop",
+        help="tabletop: exact ray-cast clouds and analytic grasps (ids synth-S-I); ga6d: the Grasp-Anything-6D recipe, "
+        "full frame through a monocular depth estimate, grasps lifted from 2D rectangles and filtered (ids ga6d-S-I)",
+    )
+    parser.add_argument(
         "--grasp-anything-2d",
         action="store_true",
         help="also write the 2D Grasp-Anything layout (image/, depth/, mask/, grasp_label_positive/, prompt/) and truth_6d/",
@@ -25,13 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
 
-def _warn_about_other_scenes(out: str, scenes: int, seed: int, first: int = 0) -> None:
+def _warn_about_other_scenes(out: str, scenes: int, seed: int, first: int = 0, style: str = "tabletop") -> None:
     """Scenes already in ``out`` that this run will not rewrite are left alone, but the user should know."""
     try:
         existing = Dataset(out).scene_ids()
     except LGrasp6DError:
         return  # no dataset there yet
-    ours = {scene_id(seed, i) for i in range(first, first + scenes)}
+    ours = {scene_id(seed, i, style) for i in range(first, first + scenes)}
     other = [s for s in existing if s not in ours]
     if other:
         print(f"lgrasp6d synth: warning: {len(other)} scene(s) already in {out} are not part of this run and stay as they are "
@@ -41,10 +51,10 @@ def _warn_about_other_scenes(out: str, scenes: int, seed: int, first: int = 0) -
 def run(args: argparse.Namespace) -> int:
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise LGrasp6DError(f"--out {args.out} exists and is not a folder")
-    _warn_about_other_scenes(args.out, args.scenes, args.seed, args.first)
+    _warn_about_other_scenes(args.out, args.scenes, args.seed, args.first, args.style)
     report = synthesize(
         args.out, args.scenes, args.seed, workers=args.workers, with_2d=args.grasp_anything_2d,
-        progress=not args.quiet and sys.stderr.isatty(), first=args.first,
+        progress=not args.quiet and sys.stderr.isatty(), first=args.first, style=args.style,
     )
     if not args.quiet:
         summary = report.summary()
