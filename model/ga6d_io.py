@@ -8,12 +8,15 @@ A dataset root holds up to four kinds of file, each either in a folder or in ``<
 - ``grasp/{scene}_{i}``       pickle of (Rts (M, 4, 4) float64, ws (M,) float64)
 - ``grasp_prompt/{scene}.pkl`` pickle of list[str], prompt i names object i
 
-A scene is any id that appears in any kind; partial scenes are scenes. Opening a dataset reads
+A scene is any id that appears in any kind; partial scenes are scenes. A labels-only folder
+(masks and prompts of clouds kept elsewhere, like ``data/real-dev``) names the dataset its clouds
+come from in ``manifest.json`` (``"clouds"``, relative to the folder) or takes it as ``clouds=``. Opening a dataset reads
 file names only; each file is read, size-capped and validated when asked for.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import zipfile
@@ -243,29 +246,61 @@ def validate_prompts(obj: object, label: str) -> list[str]:
 # ----------------------------------------------------------------------------- dataset
 
 
+MANIFEST = "manifest.json"  # a labels-only folder's description; its "clouds" names where its point clouds are
+
+
+def _clouds_root(root: Path, clouds: str | os.PathLike | None, has_pc: bool) -> Path | None:
+    """Where a dataset's clouds come from when not from ``root/pc``: ``clouds``, else the manifest's ``"clouds"``."""
+    if clouds is None:
+        manifest = root / MANIFEST
+        if has_pc or not manifest.is_file():
+            return None
+        try:
+            clouds = json.loads(manifest.read_text()).get("clouds")
+        except (OSError, ValueError, AttributeError) as exc:
+            raise DatasetError(str(manifest), f"not a readable manifest ({exc})") from None
+        if clouds is None:
+            return None
+        clouds = root / clouds
+    path = Path(clouds)
+    if not path.is_dir():
+        raise DatasetError(str(path), "the point clouds this labelled set refers to are not there "
+                           "(real samples live in ../shared; pass --clouds DIR, a folder with pc/)")
+    return path
+
+
 class Dataset:
     """A Grasp-Anything-6D dataset root; lazy: opening it lists file names only."""
 
-    def __init__(self, root: str | os.PathLike) -> None:
+    def __init__(self, root: str | os.PathLike, clouds: str | os.PathLike | None = None) -> None:
+        """Open ``root``; ``clouds`` (or, for a labels-only folder, its ``manifest.json``'s ``"clouds"``) is
+        another dataset root whose ``pc/`` supplies the point clouds of the scenes ``root`` labels."""
         self.root = Path(root)
         if not self.root.is_dir():
             raise DatasetError(str(self.root), "not a folder")
         self._sources: dict[str, _FolderSource | _ZipSource] = {}
         self.open_problems: list[Problem] = []
         for kind in KINDS:
-            folder, archive = self.root / kind, self.root / f"{kind}.zip"
-            if folder.is_dir():
-                self._sources[kind] = _FolderSource(folder, self.root)
-            elif archive.is_file():
-                try:
-                    src = _ZipSource(archive, kind)
-                except DatasetError as exc:
-                    self.open_problems.append(Problem(exc.file, exc.reason))
-                    continue
-                self._sources[kind] = src
-                self.open_problems.extend(src.bad_members)
+            self._open_kind(self.root, kind)
+        self.clouds = _clouds_root(self.root, clouds, has_pc="pc" in self._sources)
+        if self.clouds is not None:
+            self._sources.pop("pc", None)
+            self._open_kind(self.clouds, "pc")
         if not self._sources and not self.open_problems:
             raise DatasetError(str(self.root), "not a Grasp-Anything-6D dataset (no pc/, pc_mask/, grasp/ or grasp_prompt/, nor their .zip)")
+
+    def _open_kind(self, root: Path, kind: str) -> None:
+        folder, archive = root / kind, root / f"{kind}.zip"
+        if folder.is_dir():
+            self._sources[kind] = _FolderSource(folder, root)
+        elif archive.is_file():
+            try:
+                src = _ZipSource(archive, kind)
+            except DatasetError as exc:
+                self.open_problems.append(Problem(exc.file, exc.reason))
+                return
+            self._sources[kind] = src
+            self.open_problems.extend(src.bad_members)
 
     @property
     def kinds(self) -> list[str]:
@@ -280,13 +315,15 @@ class Dataset:
     def _index(self) -> tuple[dict[str, SceneFiles], list[Problem]]:
         scenes: dict[str, SceneFiles] = {}
         problems: list[Problem] = []
-        for kind, src in self._sources.items():
+        for kind, src in sorted(self._sources.items(), key=lambda ks: ks[0] == "pc"):  # labels first, then their clouds
             pattern = _NAME[kind]
             for name in src.names():
                 m = pattern.match(name)
                 if not m:
                     problems.append(Problem(src.label(name), f"unexpected file name in {kind}/"))
                     continue
+                if kind == "pc" and self.clouds is not None and m["scene"] not in scenes:
+                    continue  # a cloud another root labels only counts when this root labels it
                 files = scenes.setdefault(m["scene"], SceneFiles())
                 if kind == "pc":
                     files.pc = name

@@ -31,6 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--split", choices=("test", "train", "all"), default="test", help="scenes sorted by name: last 20 %% (test), first 80 %% (train) or all")
     parser.add_argument("--max-pairs", type=int, metavar="K", help="evaluate only the first K scene-prompt pairs")
     parser.add_argument(
+        "--clouds", metavar="DIR",
+        help="read the point clouds from this Grasp-Anything-6D folder (for a labels-only --data such as data/real-dev; "
+        "default: its manifest.json's \"clouds\")",
+    )
+    parser.add_argument(
         "--fine-grained",
         action="store_true",
         help="only scenes with a same-category distractor (two prompts ending in the same noun)",
@@ -41,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     if args.max_pairs is not None and args.max_pairs < 1:
         raise LGrasp6DError(f"--max-pairs must be >= 1, got {args.max_pairs}")
     request = request_from_args(args)
-    dataset = Dataset(args.data)
+    dataset = Dataset(args.data, clouds=args.clouds)
     pipeline = pipeline_from_args(args)
     pipeline.validate(replace(request, prompt="x"))  # bad settings fail before the first pair, not after a progress bar
     result = evaluate(pipeline.detector, dataset, split=args.split, request=request, max_pairs=args.max_pairs,

@@ -200,3 +200,34 @@ def test_writers_refuse_invalid_data(tmp_path):
     with pytest.raises(LGrasp6DError, match="invalid scene id"):
         write_points(tmp_path, "scene_3", np.zeros((4, 6)))  # would read back as object 3 of "scene"
     assert not (tmp_path / "grasp").exists() or not list((tmp_path / "grasp").iterdir())
+
+
+def _labels_only(tmp_path, clouds_rel: str | None):
+    """Two clouds in one root, labels of one of them in another (the data/real-dev layout)."""
+    clouds, labels = tmp_path / "clouds", tmp_path / "labels"
+    pts = np.random.default_rng(0).uniform(0.1, 1.0, (64, 6))
+    write_points(clouds, "a", pts)
+    write_points(clouds, "b", pts[::-1].copy())
+    write_mask(labels, "a", 0, (pts[:, 0] > 0.5).astype(np.uint8))
+    write_prompts(labels, "a", ["Grasp the thing"])
+    if clouds_rel is not None:
+        (labels / "manifest.json").write_text(f'{{"clouds": "{clouds_rel}"}}')
+    return clouds, labels, pts
+
+
+def test_labels_only_folder_reads_its_clouds_from_the_manifest(tmp_path):
+    clouds, labels, pts = _labels_only(tmp_path, "../clouds")
+    ds = Dataset(labels)
+    assert ds.scene_ids() == ["a"], "only the labelled cloud is a scene of the labelled set"
+    assert np.array_equal(ds.load_points("a"), pts)
+    assert ds.load_prompts("a") == ["Grasp the thing"] and ds.load_mask("a", 0).sum() == (pts[:, 0] > 0.5).sum()
+    assert Dataset(labels, clouds=clouds).scene_ids() == ["a"]
+
+
+def test_labels_only_folder_without_its_clouds_says_where_they_should_be(tmp_path):
+    _, labels, _ = _labels_only(tmp_path, "../nowhere")
+    with pytest.raises(DatasetError, match="--clouds"):
+        Dataset(labels)
+    clouds, labels2, _ = _labels_only(tmp_path / "x", None)
+    assert Dataset(labels2).files("a").pc is None, "no manifest, no clouds: a partial scene as before"
+    assert Dataset(labels2, clouds=clouds).files("a").pc is not None
