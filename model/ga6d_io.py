@@ -10,7 +10,7 @@ A dataset root holds up to four kinds of file, each either in a folder or in ``<
 
 A scene is any id that appears in any kind; partial scenes are scenes. A labels-only folder
 (masks and prompts of clouds kept elsewhere, like ``data/real-dev``) names the dataset its clouds
-come from in ``manifest.json`` (``"clouds"``, relative to the folder) or takes it as ``clouds=``. Opening a dataset reads
+come from in ``labels.json`` (``"clouds"``, relative to the folder) or takes it as ``clouds=``. Opening a dataset reads
 file names only; each file is read, size-capped and validated when asked for.
 """
 
@@ -246,7 +246,7 @@ def validate_prompts(obj: object, label: str) -> list[str]:
 # ----------------------------------------------------------------------------- dataset
 
 
-MANIFEST = "manifest.json"  # a labels-only folder's description; its "clouds" names where its point clouds are
+MANIFEST = "labels.json"  # a labelled folder's manifest (annotate.labels writes it); its "clouds" names where the point clouds are
 
 
 def _clouds_root(root: Path, clouds: str | os.PathLike | None, has_pc: bool) -> Path | None:
@@ -273,7 +273,7 @@ class Dataset:
     """A Grasp-Anything-6D dataset root; lazy: opening it lists file names only."""
 
     def __init__(self, root: str | os.PathLike, clouds: str | os.PathLike | None = None) -> None:
-        """Open ``root``; ``clouds`` (or, for a labels-only folder, its ``manifest.json``'s ``"clouds"``) is
+        """Open ``root``; ``clouds`` (or, for a labels-only folder, its ``labels.json`` ``"clouds"``) is
         another dataset root whose ``pc/`` supplies the point clouds of the scenes ``root`` labels."""
         self.root = Path(root)
         if not self.root.is_dir():

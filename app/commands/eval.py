@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--clouds", metavar="DIR",
         help="read the point clouds from this Grasp-Anything-6D folder (for a labels-only --data such as data/real-dev; "
-        "default: its manifest.json's \"clouds\")",
+        "default: its labels.json's \"clouds\")",
     )
     parser.add_argument(
         "--fine-grained",

@@ -211,7 +211,7 @@ def _labels_only(tmp_path, clouds_rel: str | None):
     write_mask(labels, "a", 0, (pts[:, 0] > 0.5).astype(np.uint8))
     write_prompts(labels, "a", ["Grasp the thing"])
     if clouds_rel is not None:
-        (labels / "manifest.json").write_text(f'{{"clouds": "{clouds_rel}"}}')
+        (labels / "labels.json").write_text(f'{{"clouds": "{clouds_rel}"}}')
     return clouds, labels, pts
 
 
