@@ -10,6 +10,7 @@ import argparse
 import logging
 import sys
 import threading
+from pathlib import Path
 
 import numpy as np
 import viser
@@ -19,7 +20,7 @@ from app.api.server import BackgroundServer, is_loopback, read_token
 from app.api.service import ServiceState
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
-from app.scene_sources import SceneSource, open_source
+from app.scene_sources import DatasetSource, SceneSource, open_source
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from app.viewer.worker import on_worker
@@ -45,8 +46,10 @@ class Viewer:
         review_store: ReviewStore | None = None,
         robot: Robot | None = None,
         T_base_camera: np.ndarray | None = None,
+        labels_root: Path | None = None,
     ) -> None:
         self.source = source
+        self.labels_root = labels_root
         self.robot = robot
         self.T_base_camera = T_base_camera
         self.review_store = review_store
@@ -81,7 +84,8 @@ class Viewer:
         try:
             session = ViewerSession(client, self.source, self.detector, self.compute_lock,
                                     detector_error=self.detector_error, pipeline=self.pipeline)
-            tab = ViewerTab(session, review_store=self.review_store, robot=self.robot, T_base_camera=self.T_base_camera)
+            tab = ViewerTab(session, review_store=self.review_store, robot=self.robot, T_base_camera=self.T_base_camera,
+                            labels_root=self.labels_root)
         except Exception:  # one tab's failure must not stop the server
             log.exception("building the viewer for client %s", client.client_id)
             return
@@ -101,6 +105,21 @@ class Viewer:
         self.server.stop()
 
 
+SAME_FOLDER = ""  # --label without a folder: save into the dataset itself
+
+
+def labels_root(option: str | None, source: SceneSource) -> Path | None:
+    """Where Label mode saves (None: no Label mode); --label alone means the dataset folder, which must not be zipped."""
+    if option is None:
+        return None
+    if option != SAME_FOLDER:
+        return Path(option)
+    if not isinstance(source, DatasetSource) or any(source.dataset.layout().get(k) == "zip" for k in ("pc_mask", "grasp_prompt")):
+        raise LGrasp6DError(f"{source.root} is not a Grasp-Anything-6D folder with pc_mask/ and grasp_prompt/ folders "
+                            "(zips or other clouds): give a folder for the labels, --labels DIR")
+    return source.root
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="lgrasp6d-viewer",
@@ -111,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; a busy port moves to the next free one)")
     p.add_argument("--store", help="review store for the Annotate mode (default DATASET/review.sqlite when it exists)")
+    p.add_argument("--label", "--labels", dest="labels", nargs="?", const=SAME_FOLDER, metavar="DIR",
+                   help="Label mode: select objects' points, name them, save pc_mask/ + grasp_prompt/ + labels.json in DIR "
+                        "(--label alone: in DATASET itself, when it is a Grasp-Anything-6D folder)")
     p.add_argument("--robot-urdf", help="your arm's URDF for the Reachability panel (default: the shipped KUKA LBR iiwa 14)")
     p.add_argument("--tool-frame", help="the URDF frame the grasp frame is attached to (default flange)")
     p.add_argument("--tool-offset", type=float, default=0.0, help="adapter length from tool frame to grasp frame along +z, m")
@@ -138,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         store = open_store(args.data, args.store)
         robot = load_robot(args.robot_urdf, args.tool_frame, args.tool_offset)
         T_base_camera = load_base_pose(args.base_pose) if args.base_pose else None
+        labels = labels_root(args.labels, source)
         detector, why = on_worker(load_detector, args.checkpoint, args.device)  # all torch work on one thread
     except LGrasp6DError as exc:
         print(f"lgrasp6d-viewer: error: {exc}", file=sys.stderr)
@@ -145,8 +168,9 @@ def main(argv: list[str] | None = None) -> int:
     if detector is None:
         print(f"lgrasp6d-viewer: warning: no model, browsing only ({why})", file=sys.stderr)
     viewer = Viewer(source, detector, host=args.host, port=args.port, detector_error=why, review_store=store,
-                    robot=robot, T_base_camera=T_base_camera)
-    print(f"{len(ids)} scenes ({source.kind}) from {source.root}" + (f"; annotating with {store.path}" if store else ""))
+                    robot=robot, T_base_camera=T_base_camera, labels_root=labels)
+    print(f"{len(ids)} scenes ({source.kind}) from {source.root}" + (f"; annotating with {store.path}" if store else "")
+          + (f"; labels in {labels}" if labels else ""))
     print(f"LGrasp6D viewer: open {viewer.url()} in a browser (Ctrl+C stops it)", flush=True)
     api = None
     if not args.no_api:

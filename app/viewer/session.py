@@ -16,12 +16,15 @@ import threading
 from collections import defaultdict
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any, Callable, Literal
 
 import numpy as np
 import viser
+from scipy.spatial import cKDTree
 
-from app.cloud_prep import Workspace
+from app import scene_sources
+from app.cloud_prep import Workspace, as_xyzrgb, depth_to_points
 from app.scene_sources import SceneSource, ViewScene
 from app.viewer import worker
 from app.viewer.result import DetectSettings, Result, score_result
@@ -45,6 +48,7 @@ Topic = Literal[
     "notice",       # a detection could not start or failed: the message
     "pick",         # a delivered grasp was picked: its index
     "colours",      # another panel colours the delivered grippers: (M, 3) uint8, or None for their check colours
+    "labels",       # the Label panel gave the open scene its objects (masks, prompts): the updated ViewScene
 ]
 
 
@@ -262,3 +266,55 @@ class ViewerSession:
     def colour_grasps(self, colours: np.ndarray | None) -> None:
         """Colour the delivered grippers (``None``: back to their check colours), e.g. by reachability."""
         self._publish("colours", colours)
+
+    # ------------------------------------------------------------------------------ labelling
+    def file_cloud(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The open scene's cloud as its file holds it ``(N0, 6)`` and each shown point's row there (None: no scene).
+
+        Label masks index the file's rows. A dataset scene is shown as stored; a user cloud is cropped
+        and resampled when it opens, so its shown points are matched back to their rows (same
+        coordinates). Rows that are not finite in the file stay, as NaN.
+        """
+        scene = self.scene
+        if scene is None:
+            return None
+        if not scene.cropped:
+            return scene.points, np.arange(len(scene.points))
+        raw = _file_points(self.source, scene.id)
+        finite = np.flatnonzero(np.isfinite(raw).all(1))
+        dist, near = cKDTree(raw[finite, :3]).query(scene.points[:, :3])
+        if dist.max(initial=0.0) > 1e-9:
+            raise LGrasp6DError(f"{scene.id}: the shown points are not the file's points (did the file change?)")
+        return raw, finite[near]
+
+    def relabel(self, masks: dict[int, np.ndarray], prompts: list[str], *, saved_in: Path | None = None) -> None:
+        """The open scene's objects are now these (masks over the shown points): scoring uses them from here on.
+
+        ``saved_in`` is where they were written: when that is a dataset source's own folder, the
+        source re-lists its files (it caches the listing), so reopening the scene finds them.
+        """
+        with self._state_lock:
+            if self.scene is None:
+                return
+            self.scene = replace(self.scene, masks=dict(masks), prompts=list(prompts))
+        dataset = getattr(self.source, "dataset", None)
+        if saved_in is not None and dataset is not None and Path(saved_in).resolve() == Path(self.source.root).resolve():
+            vars(dataset).pop("_index", None)  # model.ga6d_io.Dataset._index is a cached_property
+        self._publish("labels", self.scene)
+
+
+def _file_points(source: SceneSource, scene_id: str) -> np.ndarray:
+    """A user cloud's points in its file's row order (rgb 0..1; non-finite rows as NaN), read as its source reads it."""
+    if isinstance(source, scene_sources.CloudFolderSource):
+        raw = scene_sources._read_cloud(source._files[scene_id])
+    elif isinstance(source, scene_sources.RGBDSource):
+        folder = source._frames[scene_id]
+        k = scene_sources.read_intrinsics(folder / "intrinsics.json")
+        color, depth = (scene_sources._read_image(folder / name) for name in ("color.png", "depth.png"))
+        raw = depth_to_points(color, depth, k["fx"], k["fy"], k["cx"], k["cy"], k["depth_scale"])
+    else:
+        raise LGrasp6DError(f"{source.kind} scenes have no file rows to label")
+    finite = np.isfinite(raw).all(1)
+    out = np.full((len(raw), 6), np.nan)
+    out[finite] = as_xyzrgb(raw[finite])
+    return out

@@ -7,11 +7,14 @@ and drive the panels' widgets and handlers directly.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from annotate.review_store import ReviewStore
 from app.ik.robot import Robot
 from app.viewer.annotate_panel import AnnotatePanel
+from app.viewer.label_panel import LabelPanel
 from app.viewer.prompt_panel import PromptPanel
 from app.viewer.reach_panel import ReachPanel
 from app.viewer.results_panel import ResultsPanel
@@ -20,7 +23,7 @@ from app.viewer.session import ViewerSession
 
 
 class ViewerTab:
-    """The viewer for one client: scene browser, prompt, results, and (when configured) annotate and reachability."""
+    """The viewer for one client: scene browser, prompt, results, and (when configured) annotate, label and reachability."""
 
     def __init__(
         self,
@@ -30,11 +33,13 @@ class ViewerTab:
         review_store: ReviewStore | None = None,
         robot: Robot | None = None,
         T_base_camera: np.ndarray | None = None,
+        labels_root: Path | None = None,
     ) -> None:
         self.session = session
         self.scenes = ScenePanel(session)
         self.prompt = PromptPanel(session)
         self.results = ResultsPanel(session)
         self.annotate = AnnotatePanel(session, review_store) if review_store is not None else None
+        self.label = LabelPanel(session, labels_root) if labels_root is not None else None
         self.reach = ReachPanel(session, robot, T_base_camera) if robot is not None else None
         self.scenes.open_first(initial_scene)
