@@ -41,7 +41,8 @@ from annotate.lift_convention import FOV_DEG
 from model import safe_pickle
 from model.atomic import write_atomic
 from model.errors import InputError
-from model.ga6d_io import MAX_FILE_BYTES, check_scene_id, validate_mask, validate_prompts
+from model.dataset_files import MAX_FILE_BYTES
+from model.ga6d_io import check_scene_id, validate_mask, validate_prompts
 from model.npy import dumps_npy, loads_npy
 
 JOURNAL = ".labels-journal"

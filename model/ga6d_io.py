@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import zipfile
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -28,14 +27,13 @@ from typing import Iterator, NamedTuple
 import numpy as np
 
 from model import safe_pickle
+from model.dataset_files import FolderSource, Problem, ZipSource
 from model.atomic import write_atomic
 from model.errors import DatasetError, LGrasp6DError
 from model.grasp import MAX_WIDTH
 from model.npy import dumps_npy, loads_npy
 
 KINDS = ("pc", "pc_mask", "grasp", "grasp_prompt")
-MAX_FILE_BYTES = 256 * 1024 * 1024  # no single dataset file is near this; anything larger is refused
-MAX_ZIP_RATIO = 200  # a member that inflates more than this is treated as a zip bomb
 ORTHO_TOL = 1e-4
 
 _NAME = {
@@ -84,94 +82,6 @@ class SceneFiles:
     masks: dict[int, str] = field(default_factory=dict)
     grasps: dict[int, str] = field(default_factory=dict)
     prompts: str | None = None
-
-
-class Problem(NamedTuple):
-    """A file that could not be used, and why."""
-
-    file: str
-    reason: str
-
-
-# ----------------------------------------------------------------------------- sources
-
-
-class _FolderSource:
-    """Files of one kind in a folder; refuses links that lead outside the dataset root."""
-
-    def __init__(self, folder: Path, root: Path) -> None:
-        self.folder = folder
-        self.root = root.resolve()
-
-    def label(self, name: str) -> str:
-        return str(self.folder / name)
-
-    def names(self) -> list[str]:
-        with os.scandir(self.folder) as it:
-            return [e.name for e in it if not e.name.startswith(".")]
-
-    def read(self, name: str) -> bytes:
-        path = self.folder / name
-        label = str(path)
-        try:
-            real = path.resolve(strict=True)
-        except (OSError, RuntimeError) as exc:
-            raise DatasetError(label, f"cannot open ({exc.__class__.__name__})") from None
-        if not real.is_relative_to(self.root):
-            raise DatasetError(label, "refused: link points outside the dataset root")
-        if not real.is_file():
-            raise DatasetError(label, "not a regular file")
-        size = real.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise DatasetError(label, f"refused: {size} bytes is larger than any dataset file")
-        try:
-            return real.read_bytes()
-        except OSError as exc:
-            raise DatasetError(label, f"cannot read ({exc.strerror or exc})") from None
-
-
-class _ZipSource:
-    """Files of one kind inside ``<kind>.zip``, members under ``<kind>/``; traversal and bombs refused."""
-
-    def __init__(self, path: Path, kind: str) -> None:
-        self.path = path
-        self.kind = kind
-        try:
-            self._zip = zipfile.ZipFile(path)
-        except (zipfile.BadZipFile, OSError) as exc:
-            raise DatasetError(str(path), f"not a readable zip ({exc})") from None
-        self._members: dict[str, zipfile.ZipInfo] = {}
-        self.bad_members: list[Problem] = []
-        for info in self._zip.infolist():
-            if info.is_dir():
-                continue
-            parts = info.filename.replace("\\", "/").split("/")
-            if info.filename.startswith("/") or ".." in parts or (len(parts) > 1 and parts[0] != kind) or len(parts) > 2:
-                self.bad_members.append(Problem(self.label(info.filename), "refused zip member outside its folder"))
-                continue
-            self._members[parts[-1]] = info
-
-    def label(self, name: str) -> str:
-        return f"{self.path}:{self.kind}/{name}" if "/" not in name else f"{self.path}:{name}"
-
-    def names(self) -> list[str]:
-        return [n for n in self._members if not n.startswith(".")]
-
-    def read(self, name: str) -> bytes:
-        info = self._members[name]
-        label = self.label(name)
-        if info.file_size > MAX_FILE_BYTES:
-            raise DatasetError(label, f"refused: declares {info.file_size} bytes")
-        if info.compress_size and info.file_size / info.compress_size > MAX_ZIP_RATIO and info.file_size > 1 << 20:
-            raise DatasetError(label, "refused: compression ratio of a zip bomb")
-        try:
-            with self._zip.open(info) as fh:
-                data = fh.read(info.file_size + 1)
-        except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError) as exc:
-            raise DatasetError(label, f"cannot read zip member ({exc})") from None
-        if len(data) > info.file_size:
-            raise DatasetError(label, "refused: member inflates past its declared size")
-        return data
 
 
 # ----------------------------------------------------------------------------- validation
@@ -244,8 +154,6 @@ def validate_prompts(obj: object, label: str) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- dataset
-
-
 MANIFEST = "labels.json"  # a labelled folder's manifest (annotate.labels writes it); its "clouds" names where the point clouds are
 
 
@@ -253,10 +161,8 @@ def _clouds_root(root: Path, clouds: str | os.PathLike | None, has_pc: bool) -> 
     """Where a dataset's clouds come from when not from ``root/pc``: ``clouds``, else the manifest's ``"clouds"``."""
     if clouds is None:
         manifest = root / MANIFEST
-        if has_pc or not manifest.is_file():
-            return None
         try:
-            clouds = json.loads(manifest.read_text()).get("clouds")
+            clouds = None if has_pc or not manifest.is_file() else json.loads(manifest.read_text()).get("clouds")
         except (OSError, ValueError, AttributeError) as exc:
             raise DatasetError(str(manifest), f"not a readable manifest ({exc})") from None
         if clouds is None:
@@ -278,7 +184,7 @@ class Dataset:
         self.root = Path(root)
         if not self.root.is_dir():
             raise DatasetError(str(self.root), "not a folder")
-        self._sources: dict[str, _FolderSource | _ZipSource] = {}
+        self._sources: dict[str, FolderSource | ZipSource] = {}
         self.open_problems: list[Problem] = []
         for kind in KINDS:
             self._open_kind(self.root, kind)
@@ -292,10 +198,10 @@ class Dataset:
     def _open_kind(self, root: Path, kind: str) -> None:
         folder, archive = root / kind, root / f"{kind}.zip"
         if folder.is_dir():
-            self._sources[kind] = _FolderSource(folder, root)
+            self._sources[kind] = FolderSource(folder, root)
         elif archive.is_file():
             try:
-                src = _ZipSource(archive, kind)
+                src = ZipSource(archive, kind)
             except DatasetError as exc:
                 self.open_problems.append(Problem(exc.file, exc.reason))
                 return
@@ -309,7 +215,7 @@ class Dataset:
 
     def layout(self) -> dict[str, str]:
         """For each kind present, ``"folder"`` or ``"zip"``."""
-        return {k: "zip" if isinstance(s, _ZipSource) else "folder" for k, s in self._sources.items()}
+        return {k: "zip" if isinstance(s, ZipSource) else "folder" for k, s in self._sources.items()}
 
     @cached_property
     def _index(self) -> tuple[dict[str, SceneFiles], list[Problem]]:
@@ -334,6 +240,10 @@ class Dataset:
                 else:
                     files.grasps[int(m["obj"])] = name
         return dict(sorted(scenes.items())), problems
+
+    def refresh(self) -> None:
+        """Forget the cached file listing, so files written since (a Label-mode save) are seen."""
+        vars(self).pop("_index", None)
 
     def scene_ids(self) -> list[str]:
         """All scene ids, sorted by name (the order the 80/20 split uses)."""

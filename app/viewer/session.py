@@ -299,7 +299,7 @@ class ViewerSession:
             self.scene = replace(self.scene, masks=dict(masks), prompts=list(prompts))
         dataset = getattr(self.source, "dataset", None)
         if saved_in is not None and dataset is not None and Path(saved_in).resolve() == Path(self.source.root).resolve():
-            vars(dataset).pop("_index", None)  # model.ga6d_io.Dataset._index is a cached_property
+            dataset.refresh()
         self._publish("labels", self.scene)
 
 

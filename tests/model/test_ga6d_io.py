@@ -74,7 +74,7 @@ def test_listing_reads_no_file(samples_root, monkeypatch):
     def refuse(*_):
         raise AssertionError("a file was read while listing")
 
-    monkeypatch.setattr(ga6d_io._FolderSource, "read", refuse)
+    monkeypatch.setattr(ga6d_io.FolderSource, "read", refuse)
     ds = Dataset(samples_root)
     assert len(ds.scene_ids()) == 190 and ds.files(ds.scene_ids()[0])
 
