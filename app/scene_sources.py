@@ -59,6 +59,18 @@ class SceneSource(Protocol):
 
     def load(self, scene_id: str, workspace: Workspace | None = None) -> ViewScene: ...
 
+    def file_points(self, scene_id: str) -> np.ndarray:
+        """The scene's points in its file's row order, ``(N0, 6)`` rgb 0..1, non-finite rows NaN (what labels index)."""
+        ...
+
+
+def _rows(raw: np.ndarray) -> np.ndarray:
+    """A raw ``(N, 3 or 6)`` cloud as ``(N, 6)`` xyz + rgb 0..1, keeping every row (non-finite ones as NaN)."""
+    finite = np.isfinite(raw).all(1)
+    out = np.full((len(raw), 6), np.nan)
+    out[finite] = as_xyzrgb(raw[finite])
+    return out
+
 
 class DatasetSource:
     """A Grasp-Anything-6D folder (or zips); the workspace crop does not apply to it."""
@@ -86,6 +98,12 @@ class DatasetSource:
             {i: g for i, g in scene.grasps.items() if g is not None},
             raw_points=scene.points.shape[0],
         )
+
+    def file_points(self, scene_id: str) -> np.ndarray:
+        points = self.dataset.load_points(scene_id)
+        if points is None:
+            raise DatasetError(f"pc/{scene_id}.npy", "this scene has no point cloud")
+        return points
 
 
 def _read_cloud(path: Path) -> np.ndarray:
@@ -120,10 +138,17 @@ class CloudFolderSource:
     def scene_ids(self) -> list[str]:
         return list(self._files)
 
-    def load(self, scene_id: str, workspace: Workspace | None = None) -> ViewScene:
+    def _path(self, scene_id: str) -> Path:
         path = self._files.get(scene_id)
         if path is None:
             raise InputError(f"no point-cloud file {scene_id!r} in {self.root}")
+        return path
+
+    def file_points(self, scene_id: str) -> np.ndarray:
+        return _rows(_read_cloud(self._path(scene_id)))
+
+    def load(self, scene_id: str, workspace: Workspace | None = None) -> ViewScene:
+        path = self._path(scene_id)
         try:
             raw = as_xyzrgb(_read_cloud(path))
             points = prepare(raw, workspace or Workspace())
@@ -179,7 +204,8 @@ class RGBDSource:
     def scene_ids(self) -> list[str]:
         return list(self._frames)
 
-    def load(self, scene_id: str, workspace: Workspace | None = None) -> ViewScene:
+    def _raw(self, scene_id: str) -> np.ndarray:
+        """The frame's back-projected pixels (valid depth only, in image order)."""
         folder = self._frames.get(scene_id)
         if folder is None:
             raise InputError(f"no RGB-D frame {scene_id!r} in {self.root}")
@@ -187,7 +213,16 @@ class RGBDSource:
         color = _read_image(folder / "color.png")
         depth = _read_image(folder / "depth.png")
         try:
-            raw = depth_to_points(color, depth, k["fx"], k["fy"], k["cx"], k["cy"], k["depth_scale"])
+            return depth_to_points(color, depth, k["fx"], k["fy"], k["cx"], k["cy"], k["depth_scale"])
+        except InputError as exc:
+            raise DatasetError(f"{scene_id}/depth.png", str(exc)) from None
+
+    def file_points(self, scene_id: str) -> np.ndarray:
+        return _rows(self._raw(scene_id))
+
+    def load(self, scene_id: str, workspace: Workspace | None = None) -> ViewScene:
+        raw = self._raw(scene_id)
+        try:
             points = prepare(raw, workspace or Workspace())
         except InputError as exc:
             raise DatasetError(f"{scene_id}/depth.png", str(exc)) from None

@@ -23,8 +23,7 @@ import numpy as np
 import viser
 from scipy.spatial import cKDTree
 
-from app import scene_sources
-from app.cloud_prep import Workspace, as_xyzrgb, depth_to_points
+from app.cloud_prep import Workspace
 from app.scene_sources import SceneSource, ViewScene
 from app.viewer import worker
 from app.viewer.result import DetectSettings, Result, score_result
@@ -280,7 +279,7 @@ class ViewerSession:
             return None
         if not scene.cropped:
             return scene.points, np.arange(len(scene.points))
-        raw = _file_points(self.source, scene.id)
+        raw = self.source.file_points(scene.id)
         finite = np.flatnonzero(np.isfinite(raw).all(1))
         dist, near = cKDTree(raw[finite, :3]).query(scene.points[:, :3])
         if dist.max(initial=0.0) > 1e-9:
@@ -301,20 +300,3 @@ class ViewerSession:
         if saved_in is not None and dataset is not None and Path(saved_in).resolve() == Path(self.source.root).resolve():
             dataset.refresh()
         self._publish("labels", self.scene)
-
-
-def _file_points(source: SceneSource, scene_id: str) -> np.ndarray:
-    """A user cloud's points in its file's row order (rgb 0..1; non-finite rows as NaN), read as its source reads it."""
-    if isinstance(source, scene_sources.CloudFolderSource):
-        raw = scene_sources._read_cloud(source._files[scene_id])
-    elif isinstance(source, scene_sources.RGBDSource):
-        folder = source._frames[scene_id]
-        k = scene_sources.read_intrinsics(folder / "intrinsics.json")
-        color, depth = (scene_sources._read_image(folder / name) for name in ("color.png", "depth.png"))
-        raw = depth_to_points(color, depth, k["fx"], k["fy"], k["cx"], k["cy"], k["depth_scale"])
-    else:
-        raise LGrasp6DError(f"{source.kind} scenes have no file rows to label")
-    finite = np.isfinite(raw).all(1)
-    out = np.full((len(raw), 6), np.nan)
-    out[finite] = as_xyzrgb(raw[finite])
-    return out

@@ -86,6 +86,9 @@ def test_rgbd_frames_back_project_in_metres(tmp_path):
     assert scene.points.shape == (8192, 6) and np.allclose(scene.points[:, 2], 0.8)
     assert np.allclose(scene.points[:, 3:], np.array([10, 200, 30]) / 255)
     assert scene.raw_points == 120 * 160
+    rows = src.file_points("f0")
+    assert rows.shape == (120 * 160, 6), "labels index every valid pixel, in image order"
+    assert np.allclose(rows[:, 2], 0.8) and np.allclose(rows[0, :2], [-80 / 150 * 0.8 + 0.5 / 150 * 0.8, -60 / 150 * 0.8 + 0.5 / 150 * 0.8], atol=0.01)
 
 
 def test_rgbd_bad_intrinsics_are_named(tmp_path):
