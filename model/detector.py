@@ -60,7 +60,7 @@ from model.defaults import DEFAULT_N, DEFAULT_STEPS
 from model.errors import InputError, first_line
 from model.guidance import GuidanceForm, guidance_form
 from model.evaluator import GraspEvaluator
-from model.grasp import MAX_WIDTH, REPRESENTATIONS, centred_to_poses, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
+from model.grasp import MAX_WIDTH, REPRESENTATIONS, TRANSLATION_SCALE, centred_to_poses, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
 from model.network import LGrasp6DNet, SceneContext, anchor_mode
 from model.pointnet2 import SA1
 from model.text_encoder import DIMS, TextEncoder, default_cache_dir, get_text_encoder
@@ -257,7 +257,10 @@ class Detector:
             raise CheckpointError(f"{path}: {exc}") from None
         if anchor and (not local or payload["config"].get("representation") != "centred"):
             raise CheckpointError(f"{path}: an anchored checkpoint must have local tokens and the centred representation")
-        net = LGrasp6DNet(dim, local_tokens=local, anchor=anchor)
+        segment = payload["config"].get("segment", False)
+        if not isinstance(segment, bool) or (segment and not anchor):
+            raise CheckpointError(f"{path}: segment must be true or false, and true only with an anchor")
+        net = LGrasp6DNet(dim, local_tokens=local, anchor=anchor, segment=segment)
         try:
             net.load_state_dict(payload["model"], strict=True)
         except (RuntimeError, KeyError, TypeError) as exc:
@@ -369,6 +372,25 @@ class Detector:
             torch.cuda.synchronize(self.device)
         origin = pts[:, :3].astype(np.float64).mean(0)
         return EncodedScene((_digest(pts), int(seed)), context, generator.get_state(), origin, time.perf_counter() - start)
+
+    def segment(self, points: np.ndarray, prompt: str, *, seed: int = 0, scene: EncodedScene | None = None) -> np.ndarray:
+        """Probability ``(N,)`` that each point belongs to the object ``prompt`` names (a segmenting checkpoint only).
+
+        The head labels the 512 fine centroids; a point takes its nearest centroid's probability.
+        """
+        if not self.net.segment:
+            raise InputError("this checkpoint has no segmentation head")
+        if not isinstance(prompt, str) or not prompt.strip():
+            raise InputError("the prompt is empty")
+        pts = _check_points(points)
+        if scene is None or scene.key != (_digest(pts), int(seed)):
+            scene = self.encode_scene(pts, seed)
+        with torch.inference_mode():
+            text = self.encode_text([prompt.strip()])[0].to(self.device).view(1, 1, -1)
+            prob = torch.sigmoid(self.net.segment_logits(scene.context, text))[0, 0].float().cpu()
+            centres = scene.context.fine_positions[0].float().cpu() / TRANSLATION_SCALE + torch.from_numpy(scene.origin).float()
+            nearest = torch.cdist(torch.from_numpy(pts[:, :3]).float(), centres).argmin(1)
+        return prob[nearest].numpy().astype(np.float64)
 
     # -- detection --------------------------------------------------------------------------------
     def detect(

@@ -204,16 +204,20 @@ class GuidedEps:
             self.k = guidance.negatives.shape[0]
             rows = [text * 0] if form.needs_null else []
             self.texts = torch.cat(rows + [text, guidance.negatives.to(text)])
+        # a segmenting network labels the fine centroids once per branch text, not at every step
+        segmenting = getattr(net, "segment", False)  # duck-typed noise predictors (tests, analytic models) have none
+        self.segment = net.segment_logits(context, self.texts.unsqueeze(0)) if segmenting else None  # (1, branches, m)
 
     def __call__(self, g: torch.Tensor, t: int) -> torch.Tensor:
         n = g.shape[0]
         branches = self.texts.shape[0]
         text = self.texts.unsqueeze(1).expand(branches, n, -1).reshape(1, branches * n, -1)
         g_all = g.repeat(branches, 1).unsqueeze(0)
+        segment = None if self.segment is None else self.segment.repeat_interleave(n, 1)  # (1, branches * n, m)
         if self.k and self.form.edits_attention:
-            eps = self._where(g_all, t, text, n)
+            eps = self._where(g_all, t, text, n, segment)
         else:
-            eps = self.net.predict_noise(g_all, t, text, self.context)[0]
+            eps = self.net.predict_noise(g_all, t, text, self.context, segment=segment)[0]
             if self.k:
                 parts = eps.split(n)
                 e0 = parts[0] if self.form.needs_null else None
@@ -221,12 +225,13 @@ class GuidedEps:
                 eps = combine(self.form, e0, et, torch.stack(parts[-self.k:]))
         return eps.clamp(-self.eps_clip, self.eps_clip) if self.eps_clip is not None else eps
 
-    def _where(self, g_all: torch.Tensor, t: int, text: torch.Tensor, n: int) -> torch.Tensor:
+    def _where(self, g_all: torch.Tensor, t: int, text: torch.Tensor, n: int, segment: torch.Tensor | None) -> torch.Tensor:
         residual, pi = self.net.predict_parts(g_all, t, text, self.context)
         a = pi[0].split(n)  # (n, tokens) per branch: prompt dropped, prompt, negatives
         pi_t = negated_attention(self.form, a[0], a[1], torch.stack(a[2:]))
         g = g_all[:, :n]
-        return self.net.anchor_noise(residual[:, n:2 * n], g, t, pi_t.unsqueeze(0), self.context)[0]
+        prompt_segment = None if segment is None else segment[:, n:2 * n]
+        return self.net.anchor_noise(residual[:, n:2 * n], g, t, pi_t.unsqueeze(0), self.context, prompt_segment)[0]
 
 
 @torch.no_grad()

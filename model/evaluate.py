@@ -34,6 +34,7 @@ from model.metrics import (
     collision_breakdown,
     collision_free_rate,
     confusion_rate,
+    mask_iou,
     coverage_rate,
     coverage_rate_twin,
     earth_movers_distance,
@@ -44,7 +45,7 @@ from model.metrics import (
 from model.pipeline import DetectRequest, Pipeline
 from model.train_data import Split, split_ids
 
-METRICS = ("cr", "emd", "cr_twin", "emd_twin", "cfr", "it_s", "target_rate", "confusion_rate", "success_rate")
+METRICS = ("cr", "emd", "cr_twin", "emd_twin", "cfr", "it_s", "target_rate", "confusion_rate", "success_rate", "seg_iou")
 COLLISION_KEYS = ("any", "background", "target", "other", "stem", "bar", "fingers")
 _WORD = re.compile(r"[a-z]+")
 
@@ -236,6 +237,10 @@ def evaluate(
         values = detection_metrics(points, out.poses, out.widths, out.vectors, it_s=out.timings["total"], **kw)
         r = out.raw_sample
         raw_values = detection_metrics(points, r.poses, r.widths, r.vectors, it_s=out.raw.total_s, **kw)
+        if pipeline.detector.net.segment and pair.obj in masks:  # the head's mask of the named object, at p > 0.5
+            encoded = pipeline.scenes.get(pipeline.detector, points, request.seed)
+            prob = pipeline.detector.segment(points, pair.prompt, seed=request.seed, scene=encoded)
+            values["seg_iou"] = raw_values["seg_iou"] = mask_iou(prob > 0.5, masks[pair.obj])
         delivered.add(values)
         raw.add(raw_values)
         record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values, "passed": out.passed,

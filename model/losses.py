@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 
 from model.diffusion import Schedule, generator_device, gaussian
 from model.network import GRASP_DIM, LGrasp6DNet, SceneContext
@@ -24,6 +25,24 @@ class Losses:
     ground: torch.Tensor | None = None
     branch: torch.Tensor | None = None  # the negative branch's noise loss (other objects' grasps under t~)
     branch_ground: torch.Tensor | None = None  # its attention on the other objects' tokens
+    segment: torch.Tensor | None = None  # the segmentation head's loss (prompt, prompt-free and t~ rows)
+
+
+@dataclass
+class SegmentTargets:
+    """The segmentation head's targets over the fine centroids ``(B, m)``: on the prompted object,
+    on any object (the prompt-free rows' target), on the other objects (t~'s), and the term's weight."""
+
+    prompt: torch.Tensor
+    any: torch.Tensor
+    weight: float = 1.0
+
+    @property
+    def others(self) -> torch.Tensor:
+        return self.any & ~self.prompt
+
+
+POS_WEIGHT = 3.0  # an object holds ~3 % of the centroids: its positives count this much more
 
 
 @dataclass
@@ -59,6 +78,7 @@ def training_loss(
     ground_weight: float = 0.0,
     token_any: torch.Tensor | None = None,
     other: NegativeTargets | None = None,
+    segment: SegmentTargets | None = None,
 ) -> Losses:
     """0.9 * noise MSE + 0.1 * min over the scene's other prompts of ||t~ - t_i||^2.
 
@@ -82,6 +102,11 @@ def training_loss(
     noise of the *other* objects' grasps, with the gradient reaching the negative head, and (with
     ``ground_weight``) its queries' attention is grounded on the other objects' tokens. Then
     eps(t) - eps(t~) points from the other objects towards the named one, as guidance assumes.
+
+    ``segment`` trains a segmenting network's head (:meth:`LGrasp6DNet.segment_logits`) with a
+    class-weighted binary cross-entropy on the fine centroids: the prompt's logits against the
+    prompted object, the dropped prompt's (zero text) against any object, t~'s against the others,
+    the branches the sampler segments with. It is dense supervision: 512 labels a pair.
     """
     B, G, _ = g0.shape
     device = g0.device
@@ -117,7 +142,22 @@ def training_loss(
         total = total + other.weight * (branch + (ground_weight * branch_ground if branch_ground is not None else 0.0))
         branch = branch.detach()
         branch_ground = None if branch_ground is None else branch_ground.detach()
-    return Losses(total, noise_loss.detach(), negative_loss.detach(), ground_loss, branch, branch_ground)
+    segment_loss = None
+    if segment is not None and segment.weight > 0:
+        segment_loss = _segmentation(net, context, text, predicted, segment)
+        total = total + segment.weight * segment_loss
+        segment_loss = segment_loss.detach()
+    return Losses(total, noise_loss.detach(), negative_loss.detach(), ground_loss, branch, branch_ground, segment_loss)
+
+
+def _segmentation(net: LGrasp6DNet, context: SceneContext, text: torch.Tensor, negative: torch.Tensor,
+                  targets: SegmentTargets) -> torch.Tensor:
+    """Mean class-weighted BCE of the prompt, prompt-free and t~ segmentations ``(B, 3, m)`` against their masks."""
+    texts = torch.stack([text, torch.zeros_like(text), negative], 1)  # (B, 3, D)
+    logits = net.segment_logits(context, texts)
+    wanted = torch.stack([targets.prompt, targets.any, targets.others], 1).to(logits.dtype)
+    weight = torch.where(wanted > 0, POS_WEIGHT, 1.0)
+    return F.binary_cross_entropy_with_logits(logits, wanted, weight=weight)
 
 
 def _negative_branch(

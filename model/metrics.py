@@ -99,6 +99,15 @@ def target_rate(points: np.ndarray, mask: np.ndarray, poses: np.ndarray, widths:
     return float(inside[:, mask].any(axis=1).mean())
 
 
+def mask_iou(predicted: np.ndarray, mask: np.ndarray) -> float:
+    """Intersection over union of two ``(P,)`` point masks (a segmentation against the object's); 1 when both are empty."""
+    predicted, mask = np.asarray(predicted, dtype=bool), np.asarray(mask, dtype=bool)
+    if predicted.shape != mask.shape or predicted.ndim != 1:
+        raise InputError(f"masks must be the same (P,) shape, got {predicted.shape} and {mask.shape}")
+    union = int((predicted | mask).sum())
+    return float((predicted & mask).sum() / union) if union else 1.0
+
+
 def confusion_rate(
     points: np.ndarray, masks: np.ndarray, target: int, poses: np.ndarray, widths: np.ndarray
 ) -> float:

@@ -25,6 +25,14 @@ the ``noise_predictor.`` prefix; 384 for MiniLM):
   between them, and on a bowl the mean of the rim is its empty centre; ``"mixture"``,
   sum_k pi_k N(p_k, s^2) — each grasp commits to one token, so every branch, the prompt-free one
   included, is multi-modal. ``s`` is ``ANCHOR_SPREAD``.
+* ``segment`` (our addition; needs ``anchor``): a text-conditioned segmentation head over the 512
+  ``sa2`` centroids (about 15 an object, where the 128 tokens give an object 3-4): ``seg_point``
+  (an MLP like ``token_local``) describes each centroid once per scene, ``seg_text`` projects the
+  prompt, and their scaled dot product plus ``seg_bias`` is the logit that the centroid belongs to
+  the named object (:meth:`LGrasp6DNet.segment_logits`; trained with the exact masks). The anchor
+  then segments first and grasps second: its components are the centroids, each weighted by its
+  parent token's attention (shared among that token's centroids) times its segmentation
+  probability, so grasps commit to points of the named object at object scale.
 
 The scene is encoded once (:meth:`LGrasp6DNet.encode_scene`) into a :class:`SceneContext` that also
 holds the attention keys and values, projected once with the packed ``in_proj`` weights of the
@@ -98,6 +106,10 @@ class SceneContext:
     values: torch.Tensor
     mean: torch.Tensor
     positions: torch.Tensor | None = None  # (B, n, 3) token centroids, centred units (local tokens only)
+    fine_positions: torch.Tensor | None = None  # (B, m, 3) the sa2 centroids (segment only)
+    fine_keys: torch.Tensor | None = None  # (B, m, D) their segmentation descriptions
+    fine_parent: torch.Tensor | None = None  # (B, m) index of each one's nearest token
+    fine_share: torch.Tensor | None = None  # (B, m) 1 / number of centroids sharing that token
 
     @property
     def batch(self) -> int:
@@ -107,13 +119,17 @@ class SceneContext:
 class LGrasp6DNet(nn.Module):
     """The denoising network eps(g_t, S, t, step) and the negative prompt head t~(S, t)."""
 
-    def __init__(self, dim: int = 384, heads: int = HEADS, local_tokens: bool = False, anchor: bool | str | None = None) -> None:
+    def __init__(self, dim: int = 384, heads: int = HEADS, local_tokens: bool = False, anchor: bool | str | None = None,
+                 segment: bool = False) -> None:
         super().__init__()
         if dim % heads:
             raise InputError(f"width {dim} is not divisible by {heads} attention heads")
         self.anchor = anchor_mode(anchor)
         if self.anchor and not local_tokens:
             raise InputError("anchor needs local_tokens (the token positions)")
+        if segment and not self.anchor:
+            raise InputError("segment needs an anchor (the segmentation restricts where the anchor puts grasps)")
+        self.segment = bool(segment)
         self.register_buffer("alpha_bars", None, persistent=False)
         self.dim = dim
         self.heads = heads
@@ -129,6 +145,10 @@ class LGrasp6DNet(nn.Module):
             self.token_local = _mlp(LOCAL_CHANNELS, dim, dim)
             nn.init.zeros_(self.token_local[3].weight)
             nn.init.zeros_(self.token_local[3].bias)
+        if segment:
+            self.seg_point = _mlp(LOCAL_CHANNELS, dim, dim)
+            self.seg_text = nn.Linear(dim, dim)
+            self.seg_bias = nn.Parameter(torch.zeros(1))
 
     def set_schedule(self, alpha_bars: torch.Tensor) -> None:
         """The schedule's alpha_bar_t ``(T + 1,)``, which ``anchor`` needs to turn a position into noise."""
@@ -152,27 +172,47 @@ class LGrasp6DNet(nn.Module):
         generator: torch.Generator | None = None,
         fps_start: int | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """The scene encoder's output: tokens ``(B, n, D)`` and, with ``local_tokens``, their local descriptions."""
+        """The scene encoder's output: tokens ``(B, n, D)`` and, with ``local_tokens``, their local descriptions
+        (with ``segment``, followed by the 512 fine centroids' descriptions: ``(B, n + 512, C)``)."""
         if not self.local_tokens:
             return self.scene_encoder(points, generator=generator, fps_start=fps_start), None
-        return self.scene_encoder(points, generator=generator, fps_start=fps_start, with_local=True)
+        return self.scene_encoder(points, generator=generator, fps_start=fps_start, with_local=True, with_fine=self.segment)
 
     def context_from_tokens(self, tokens: torch.Tensor, local: torch.Tensor | None = None) -> SceneContext:
         """Project tokens ``(B, n, D)`` (plus ``token_local(local)`` when given) to keys and values, once."""
         if local is not None:
             if not self.local_tokens:
                 raise InputError("local token descriptions given to a network built without local_tokens")
-            tokens = tokens + self.token_local(local)
+            tokens = tokens + self.token_local(local[:, : tokens.shape[1]])
         elif self.local_tokens:
             raise InputError("this network needs the tokens' local descriptions (local_tokens=True)")
         B, n, D = tokens.shape
+        fine = None
+        if local is not None and local.shape[1] > n:
+            local, fine = local[:, :n], local[:, n:]
+        if self.segment and fine is None:
+            raise InputError("this network segments the fine centroids: encode with encode_tokens (their descriptions follow the tokens')")
         _, w_k, w_v = self.cross_attention.in_proj_weight.chunk(3)
         _, b_k, b_v = self.cross_attention.in_proj_bias.chunk(3)
         split = (B, n, self.heads, D // self.heads)
         keys = F.linear(tokens, w_k, b_k).view(split).transpose(1, 2)
         values = F.linear(tokens, w_v, b_v).view(split).transpose(1, 2)
         positions = None if local is None else local[..., -3:]
-        return SceneContext(tokens, keys, values, tokens.mean(1), positions)
+        if not self.segment:
+            return SceneContext(tokens, keys, values, tokens.mean(1), positions)
+        fine_positions = fine[..., -3:]
+        parent = torch.cdist(fine_positions, positions).argmin(-1)  # (B, m)
+        counts = torch.zeros(B, n, dtype=tokens.dtype, device=tokens.device).scatter_add_(
+            1, parent, torch.ones_like(parent, dtype=tokens.dtype))
+        return SceneContext(tokens, keys, values, tokens.mean(1), positions, fine_positions, self.seg_point(fine), parent,
+                            1.0 / counts.gather(1, parent))
+
+    def segment_logits(self, context: SceneContext, text: torch.Tensor) -> torch.Tensor:
+        """Logits ``(B, R, m)`` that each fine centroid belongs to what ``text`` ``(B, R, D)`` names (``segment`` only)."""
+        if not self.segment:
+            raise InputError("this network has no segmentation head")
+        query = self.seg_text(text)
+        return query @ context.fine_keys.transpose(1, 2) / math.sqrt(self.dim) + self.seg_bias
 
     def negative_embedding(self, context: SceneContext, text: torch.Tensor) -> torch.Tensor:
         """The learned negative prompt t~ = negative_net(mean(tokens) - t) ``(B, D)`` for ``text`` ``(B, D)``."""
@@ -211,13 +251,16 @@ class LGrasp6DNet(nn.Module):
         context: SceneContext,
         text_mask: torch.Tensor | None = None,
         with_attention: bool = False,
+        segment: torch.Tensor | None = None,
     ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Predicted noise ``(B, G, 7)`` for grasps ``g_t`` ``(B, G, 7)`` in ``context``'s ``B`` scenes.
 
         ``step`` ``(B, G)`` (or broadcastable) is the diffusion step t in 1..T; ``text`` ``(B, G, D)``
         (or ``(B, 1, D)``) the prompt embedding; ``text_mask`` (broadcastable to ``(B, G, 1)``,
         1 keep / 0 drop) multiplies it, as the reference drops the prompt. ``with_attention`` also
-        returns the cross-attention weights ``(B, heads, G, n)``.
+        returns the cross-attention weights ``(B, heads, G, n)``. ``segment`` ``(B, G, m)``: the
+        segmentation logits of each query's text, when the caller computed them once for all steps
+        (a segmenting network computes them from ``text`` otherwise).
         """
         step = self._steps(g_t, step, context)
         if text_mask is not None:
@@ -228,7 +271,9 @@ class LGrasp6DNet(nn.Module):
         out, weights = self.attend(q, context, with_weights=True)
         eps = self.final_net(out + q)
         if self.anchor:
-            eps = self.anchor_noise(eps, g_t, step, weights.mean(1), context)
+            if self.segment and segment is None:
+                segment = self.segment_logits(context, text.expand(g_t.shape[0], g_t.shape[1], -1))
+            eps = self.anchor_noise(eps, g_t, step, weights.mean(1), context, segment)
         return (eps, weights) if with_attention else eps
 
     def predict_parts(
@@ -250,13 +295,15 @@ class LGrasp6DNet(nn.Module):
         return torch.as_tensor(step, device=g_t.device).expand(g_t.shape[:-1])
 
     def anchor_noise(self, eps: torch.Tensor, g_t: torch.Tensor, step: torch.Tensor, pi: torch.Tensor,
-                     context: SceneContext) -> torch.Tensor:
+                     context: SceneContext, segment: torch.Tensor | None = None) -> torch.Tensor:
         """Add to the centre coordinates the posterior-mean noise of the prior that attention ``pi`` ``(B, G, n)`` puts on the tokens.
 
         With ``x = sqrt(ab) x0 + sqrt(1 - ab) e`` and ``v = ab s^2 + 1 - ab``, the posterior-mean noise
         is ``sqrt(1 - ab) (x - sqrt(ab) m) / v``: ``m = sum_k pi_k p_k`` for the ``"mean"`` prior, and
         for the ``"mixture"`` prior ``m = sum_k r_k p_k`` with responsibilities
         ``r_k ∝ pi_k exp(-|x - sqrt(ab) p_k|^2 / 2v)`` (the same ``v`` for every component).
+        With ``segment`` (logits ``(B, G, m)``) the components are the fine centroids instead, weighted
+        ``pi_parent / (centroids of that parent) * sigmoid(logit)`` (renormalised).
         """
         if self.alpha_bars is None:
             raise InputError("an anchored network needs its schedule: call set_schedule(schedule.alpha_bars)")
@@ -266,12 +313,18 @@ class LGrasp6DNet(nn.Module):
         ab = self.alpha_bars[step.long()].unsqueeze(-1)  # (B, G, 1)
         var = ab * ANCHOR_SPREAD**2 + 1 - ab
         x = g_t[..., CENTRE]
+        positions = context.positions
+        if segment is not None:
+            parent = context.fine_parent.unsqueeze(1).expand(-1, pi.shape[1], -1)  # (B, G, m)
+            pi = torch.gather(pi, 2, parent) * context.fine_share.unsqueeze(1) * torch.sigmoid(segment)
+            pi = pi / pi.sum(-1, keepdim=True).clamp_min(1e-12)
+            positions = context.fine_positions
         if self.anchor == "mixture":
-            offsets = x.unsqueeze(-2) - ab.sqrt().unsqueeze(-1) * context.positions.unsqueeze(1)  # (B, G, n, 3)
+            offsets = x.unsqueeze(-2) - ab.sqrt().unsqueeze(-1) * positions.unsqueeze(1)  # (B, G, n, 3)
             logits = torch.log(pi.clamp_min(1e-12)) - offsets.pow(2).sum(-1) / (2 * var)
-            anchor = torch.softmax(logits, -1) @ context.positions  # (B, G, 3)
+            anchor = torch.softmax(logits, -1) @ positions  # (B, G, 3)
         else:
-            anchor = pi @ context.positions
+            anchor = pi @ positions
         prior = (1 - ab).sqrt() * (x - ab.sqrt() * anchor) / var
         return torch.cat([eps[..., :3], eps[..., CENTRE] + prior, eps[..., 6:]], -1)
 

@@ -350,6 +350,7 @@ class PointNet2Encoder(nn.Module):
         generator: torch.Generator | None = None,
         fps_start: int | None = None,
         with_local: bool = False,
+        with_fine: bool = False,
     ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Encode ``points`` ``(B, N, 6)``; ``generator``/``fps_start`` make farthest-point sampling repeatable.
 
@@ -357,6 +358,8 @@ class PointNet2Encoder(nn.Module):
         ``sa1`` and ``sa2`` features at its centroid (radii 5-40 cm, where ``sa3`` pools 40-80 cm,
         about a whole tabletop), the centroid's colour and its position ``5 (c - mean(xyz))``.
         ``sa3`` alone says little about *where* a token is or what small object it lies on.
+        ``with_fine`` appends the same description of the 512 ``sa2`` centroids (about 15 an object)
+        as rows 128..639 of ``local``: the fine point set a segmentation head labels.
         """
         if points.dim() != 3 or points.shape[-1] != IN_FEATURES:
             raise InputError(f"scene points must be (B, N, 6) xyz+rgb, got {tuple(points.shape)}")
@@ -376,6 +379,12 @@ class PointNet2Encoder(nn.Module):
             _take(f1, in1), _take(f2, i3), _take(points[..., 3:], in0),
             TRANSLATION_SCALE * (xyz3 - xyz.mean(1, keepdim=True)),
         ], -1)
+        if with_fine:
+            fine = torch.cat([
+                _take(f1, i2), f2, _take(points[..., 3:], torch.gather(i1, 1, i2)),
+                TRANSLATION_SCALE * (xyz2 - xyz.mean(1, keepdim=True)),
+            ], -1)
+            local = torch.cat([local, fine], 1)
         return tokens, local
 
 

@@ -29,7 +29,7 @@ from tqdm import tqdm
 from model.atomic import write_atomic
 from model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from model.diffusion import Schedule
-from model.losses import NegativeTargets, training_loss
+from model.losses import NegativeTargets, SegmentTargets, training_loss
 from model.errors import LGrasp6DError
 from model.ga6d_io import Dataset
 from model.network import LGrasp6DNet
@@ -45,17 +45,24 @@ class Objective(torch.nn.Module):
     """The loss as a module's forward, so DistributedDataParallel sees the call and syncs gradients."""
 
     def __init__(self, net: LGrasp6DNet, schedule: Schedule, p_uncond: float, ground_weight: float = 0.0,
-                 negative_branch: float = 0.0) -> None:
+                 negative_branch: float = 0.0, segment_weight: float = 0.0) -> None:
         super().__init__()
         self.net = net
         self.schedule = schedule
         self.p_uncond = p_uncond
         self.ground_weight = ground_weight
         self.negative_branch = negative_branch
+        self.segment_weight = segment_weight
 
     def forward(self, points, grasps, text, negatives, negative_mask, generator=None, tokens=None, local=None,
                 token_targets=None, token_any=None, other_grasps=None, other_mask=None):
         context = None if tokens is None else self.net.context_from_tokens(tokens, local)
+        segment = None
+        if token_targets is not None and token_targets.shape[1] > tokens.shape[1]:  # fine centroids follow the tokens
+            n = tokens.shape[1]
+            if self.net.segment:
+                segment = SegmentTargets(token_targets[:, n:], token_any[:, n:], self.segment_weight)
+            token_targets, token_any = token_targets[:, :n], token_any[:, :n]
         other = None
         if self.negative_branch > 0 and other_grasps is not None:
             other_tokens = None if token_any is None else token_any & ~token_targets
@@ -63,8 +70,8 @@ class Objective(torch.nn.Module):
         losses = training_loss(self.net, self.schedule, points, grasps, text, negatives, negative_mask,
                                generator=generator, p_uncond=self.p_uncond, context=context,
                                token_targets=token_targets, token_any=token_any, ground_weight=self.ground_weight,
-                               other=other)
-        return losses.total, losses.noise, losses.negative, losses.ground, losses.branch
+                               other=other, segment=segment)
+        return losses.total, losses.noise, losses.negative, losses.ground, losses.branch, losses.segment
 
 
 @dataclass
@@ -100,12 +107,15 @@ class TrainConfig:
     token_cache: str | None = None
     anchor: str | None = None  # None, "mean" or "mixture" (model.network.ANCHOR_MODES)
     negative_branch: float = 0.0  # weight of the negative branch's loss (model.losses.NegativeTargets); 0: off
+    segment: bool = False  # a text-conditioned segmentation head on the fine centroids restricts the anchor
+    segment_weight: float = 1.0  # weight of its loss (model.losses.SegmentTargets)
 
 
 def model_config(dim: int, cfg: TrainConfig) -> dict:
     """The checkpoint ``config`` every loader reads (dim, T, schedule, width convention)."""
     return {"dim": dim, "T": cfg.T, "schedule": cfg.schedule, "width": "normalized", "representation": cfg.representation,
-            "local_tokens": cfg.local_tokens, "anchor": cfg.anchor, "eps_clip": cfg.eps_clip, "train": asdict(cfg)}
+            "local_tokens": cfg.local_tokens, "anchor": cfg.anchor, "segment": cfg.segment, "eps_clip": cfg.eps_clip,
+            "train": asdict(cfg)}
 
 
 def _distributed() -> tuple[int, int]:
@@ -169,7 +179,8 @@ def _frozen_tokens(
     net.scene_encoder.requires_grad_(False)
     cache = None
     if cache_dir:
-        cache = TokenCache(cache_dir, encoder_key(net.scene_encoder, local=net.local_tokens, views=views, seed=seed))
+        cache = TokenCache(cache_dir, encoder_key(net.scene_encoder, local=net.local_tokens, views=views, seed=seed,
+                                                  fine=net.segment))
     out = {}
     ids = list(dict.fromkeys(p.scene_id for p in pairs.pairs))
     for sid in tqdm(ids, desc="encode scenes", unit="scene", disable=len(ids) < 20 or not sys.stderr.isatty(), file=sys.stderr):
@@ -239,6 +250,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> Path
         raise LGrasp6DError("--ground-weight needs --freeze-encoder and --local-tokens (token positions are cached with them)")
     if cfg.anchor and not (cfg.local_tokens and cfg.representation == "centred"):
         raise LGrasp6DError("--anchor needs --local-tokens and --representation centred (anchors are token positions)")
+    if cfg.segment and not (cfg.anchor and cfg.freeze_encoder and cfg.ground_weight > 0):
+        raise LGrasp6DError("--segment needs --anchor, --freeze-encoder and --ground-weight (its targets come with the cached tokens)")
+    if cfg.segment_weight < 0:
+        raise LGrasp6DError(f"--segment-weight must be >= 0, got {cfg.segment_weight}")
     if cfg.eps_clip is not None and not cfg.eps_clip > 0:
         raise LGrasp6DError(f"--eps-clip must be > 0, got {cfg.eps_clip}")
     rank, world = _distributed()
@@ -267,7 +282,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         return torch.stack([table[t] for t in texts])
 
     torch.manual_seed(cfg.seed)
-    net = LGrasp6DNet(encoder.dim, local_tokens=cfg.local_tokens, anchor=cfg.anchor).to(device)
+    net = LGrasp6DNet(encoder.dim, local_tokens=cfg.local_tokens, anchor=cfg.anchor, segment=cfg.segment).to(device)
     schedule = Schedule.linear(cfg.T, convention=cfg.schedule)  # type: ignore[arg-type]
     net.set_schedule(schedule.alpha_bars)
     optim = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -295,7 +310,8 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         _init_from(net, Path(cfg.init), cfg.text_encoder, encoder.dim)
     tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views, cfg.token_cache) if cfg.freeze_encoder else None
     targets = _token_targets(pairs, tokens) if cfg.ground_weight > 0 else None  # (per pair, per scene)
-    objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight, cfg.negative_branch)
+    objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight, cfg.negative_branch,
+                          cfg.segment_weight if cfg.segment else 0.0)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -331,7 +347,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
                 if targets is not None:
                     token_targets = torch.stack([targets[0][i][v] for i, v in zip(idx, view)]).to(device)
                     token_any = torch.stack([targets[1][pairs.pairs[i].scene_id][v] for i, v in zip(idx, view)]).to(device)
-            total, noise, negative, ground, branch = model(
+            total, noise, negative, ground, branch, seg = model(
                 batch.points, batch.grasps, batch.text, batch.negatives, batch.negative_mask, generator=gen,
                 tokens=scene_tokens, local=local, token_targets=token_targets, token_any=token_any,
                 other_grasps=batch.other_grasps, other_mask=batch.other_mask)
@@ -352,6 +368,8 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
                     row["ground"] = float(ground)
                 if branch is not None:
                     row["branch"] = float(branch)
+                if seg is not None:
+                    row["segment"] = float(seg)
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps(row) + "\n")
                 bar.set_postfix(loss=f"{row['loss']:.4f}", noise=f"{row['noise']:.4f}", neg=f"{row['negative']:.4f}")

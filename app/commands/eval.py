@@ -23,6 +23,7 @@ LABELS = {
     "it_s": "inference time per pair (IT, s)",
     "target_rate": "target rate",
     "confusion_rate": "confusion rate",
+    "seg_iou": "segmentation IoU, named object (a segmenting checkpoint)",
 }
 
 

@@ -51,6 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--negative-branch", type=float, default=d.negative_branch, metavar="WEIGHT",
                         help="train the branch that receives the learned negative t~ to grasp the scene's other "
                              "objects (its attention grounded on their tokens with --ground-weight); 0 (default) off")
+    parser.add_argument("--segment", action="store_true",
+                        help="a text-conditioned segmentation head on the 512 sa2 centroids, trained with the exact "
+                             "masks, restricts where the anchor puts grasps: segment, then grasp (needs --anchor, "
+                             "--freeze-encoder, --ground-weight); our addition, see MODEL_CARD.md")
+    parser.add_argument("--segment-weight", type=float, default=d.segment_weight, metavar="WEIGHT",
+                        help=f"weight of the segmentation loss (default {d.segment_weight:g})")
     parser.add_argument("--eps-clip", type=float, default=None,
                         help="clamp the guided noise to [-C, C] when sampling this checkpoint (default: no clamp; "
                              "the reference clamps at 1)")
@@ -70,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         token_views=args.token_views, canonical_grasps=args.canonical_grasps,
         representation=args.representation, local_tokens=args.local_tokens, init=args.init,
         ground_weight=args.ground_weight, eps_clip=args.eps_clip, token_cache=args.token_cache, anchor=args.anchor,
-        negative_branch=args.negative_branch,
+        negative_branch=args.negative_branch, segment=args.segment, segment_weight=args.segment_weight,
     )
     path = train(cfg, resume=args.resume, progress=sys.stderr.isatty())
     print(f"checkpoint: {path}")

@@ -248,3 +248,24 @@ def test_the_checkpoint_says_what_npg_on_means(tmp_path, points):
     with pytest.raises(CheckpointError, match="anchor"):
         Detector.from_checkpoint(save_checkpoint(tmp_path / "odd.pt", LGrasp6DNet(384, local_tokens=True, anchor="mean").state_dict(),
                                                  {**cfg, "anchor": "median", "local_tokens": True, "representation": "centred"}, "minilm"))
+
+
+def test_a_segmenting_checkpoint_detects_with_every_form_and_segments_the_points(tmp_path, points):
+    cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized", "anchor": "mixture", "local_tokens": True,
+           "representation": "centred", "segment": True}
+    torch.manual_seed(0)
+    det = Detector.from_checkpoint(save_checkpoint(tmp_path / "seg.pt", LGrasp6DNet(384, local_tokens=True, anchor="mixture",
+                                                                                   segment=True).state_dict(), cfg, "minilm"))
+    prob = det.segment(points, PROMPT, seed=1)
+    assert prob.shape == (len(points),) and ((prob >= 0) & (prob <= 1)).all()
+    assert len(np.unique(prob)) > 1, "each point takes its nearest fine centroid's probability"
+    for form in ("paper", "cfg", "where"):
+        out = det.detect(points, PROMPT, seed=1, npg=True, guidance=form, **FAST)
+        assert out.poses.shape == (FAST["n"], 4, 4) and np.isfinite(out.poses).all()
+    plain = Detector.from_checkpoint(save_checkpoint(tmp_path / "plain.pt", LGrasp6DNet(384).state_dict(),
+                                                     {k: cfg[k] for k in ("dim", "T", "schedule", "width")}, "minilm"))
+    with pytest.raises(InputError, match="segmentation"):
+        plain.segment(points, PROMPT)
+    with pytest.raises(CheckpointError, match="segment"):
+        Detector.from_checkpoint(save_checkpoint(tmp_path / "odd.pt", LGrasp6DNet(384).state_dict(),
+                                                 {k: cfg[k] for k in ("dim", "T", "schedule", "width")} | {"segment": True}, "minilm"))

@@ -48,7 +48,7 @@ def test_complete_scenes_use_every_metric(detector, scenes):
     result = evaluate(detector, scenes, split="test", max_pairs=4, progress=False, **FAST)
     out = result.to_dict()
     assert set(METRICS) | {"pairs", "pairs_per_metric", "skipped_scenes"} <= set(out)
-    assert out["pairs"] == 4 and out["pairs_per_metric"] == {k: 4 for k in METRICS}
+    assert out["pairs"] == 4 and out["pairs_per_metric"] == {k: 4 for k in METRICS} | {"seg_iou": 0}, "no IoU without a segmentation head"
     assert set(out["raw"]) >= set(METRICS) | {"collisions"} and set(out["collisions"]) == set(COLLISION_KEYS)
     assert out["cr_twin"] >= out["cr"] - 1e-12 and out["raw"]["cr_twin"] >= out["raw"]["cr"] - 1e-12
     assert out["success_rate"] <= min(out["cfr"], out["target_rate"]) + 1e-12
@@ -70,7 +70,7 @@ def test_partial_real_scenes_skip_what_they_lack(detector, sample_points, tmp_pa
     result = evaluate(detector, Dataset(tmp_path), split="all", progress=False, **FAST)
     assert result.pairs == 2 and result.skipped_scenes["no_prompts"] == 1
     assert result.pairs_per_metric == {"cr": 0, "emd": 0, "cr_twin": 0, "emd_twin": 0, "cfr": 2, "it_s": 2, "target_rate": 1,
-                                       "confusion_rate": 0, "success_rate": 1}
+                                       "confusion_rate": 0, "success_rate": 1, "seg_iou": 0}
     assert result.metrics["cr"] is None and result.metrics["emd"] is None and result.metrics["cfr"] is not None
     fine = evaluate(detector, Dataset(tmp_path), split="all", fine_grained=True, progress=False, **FAST)
     assert fine.pairs == 2

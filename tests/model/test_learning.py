@@ -53,3 +53,27 @@ def test_a_few_hundred_steps_on_one_scene_cover_the_prompted_object(tmp_path):
     to_prompt = (t_neg - text[0]).norm()
     to_nearest_other = min((t_neg - text[j]).norm() for j in range(1, len(text)))
     assert to_nearest_other < to_prompt
+
+
+def test_the_segmentation_head_learns_the_named_objects_masks(tmp_path):
+    """A few hundred steps of the dense segmentation loss on two demo scenes: the head's mask of each
+    named object beats chance (every point, IoU = the object's share of the cloud) by a wide margin."""
+    from model.detector import Detector
+    from model.metrics import mask_iou
+
+    torch.manual_seed(0)
+    cfg = TrainConfig(data=str(SCENES), out=str(tmp_path), max_steps=500, batch_scenes=4, grasps_per_scene=8,
+                      checkpoint_every=500, log_every=100, max_scenes=2, split="all", freeze_encoder=True,
+                      token_views=1, canonical_grasps=True, representation="centred", local_tokens=True,
+                      ground_weight=0.2, anchor="mixture", segment=True, segment_weight=3.0, lr=1e-3)
+    detector = Detector.from_checkpoint(train(cfg, progress=False), device="cpu")
+    ds = Dataset(SCENES)
+    sid = ds.scene_ids()[0]
+    scene = ds.load_scene(sid)
+    ious, chance = [], []
+    for i, prompt in enumerate(scene.prompts):
+        mask = scene.masks[i].astype(bool)
+        ious.append(mask_iou(detector.segment(scene.points, prompt) > 0.5, mask))
+        chance.append(mask.mean())
+    assert sum(ious) / len(ious) > 0.5, f"IoU per object {ious}"
+    assert sum(ious) / sum(chance) > 5, f"IoU {ious} against chance {chance}"

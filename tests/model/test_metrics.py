@@ -172,3 +172,14 @@ def test_success_and_collision_breakdown_on_hand_placed_grippers():
     b = collision_breakdown(points, masks, 0, poses, widths)
     assert b["any"] == 0.25 and b["target"] == 0.25 and b["other"] == 0.0 and b["background"] == 0.0
     assert b["bar"] == 0.25 and b["fingers"] == 0.0 and b["stem"] == 0.0
+
+
+def test_mask_iou():
+    from model.metrics import mask_iou
+
+    a = np.array([1, 1, 0, 0, 1], bool)
+    assert mask_iou(a, a) == 1.0
+    assert mask_iou(a, np.array([1, 0, 0, 1, 0], bool)) == pytest.approx(1 / 4)
+    assert mask_iou(np.zeros(3, bool), np.zeros(3, bool)) == 1.0
+    with pytest.raises(InputError):
+        mask_iou(a, a[:3])

@@ -150,3 +150,53 @@ def test_anchor_needs_local_tokens_and_a_schedule():
     ctx = net.context_from_tokens(torch.randn(1, 128, 32), torch.randn(1, 128, 422))
     with pytest.raises(InputError, match="set_schedule"):
         net.predict_noise(torch.randn(1, 2, 7), torch.full((1, 2), 5), torch.randn(1, 1, 32), ctx)
+
+
+def _segmenting(dim: int = 32) -> tuple[LGrasp6DNet, object]:
+    """A segmenting network with its residual at zero over 2 tokens and 4 fine centroids (2 per token)."""
+    from model.diffusion import Schedule
+
+    torch.manual_seed(0)
+    net = LGrasp6DNet(dim, local_tokens=True, anchor="mean", segment=True).eval()
+    net.set_schedule(Schedule.linear(200).alpha_bars)
+    torch.nn.init.zeros_(net.final_net[3].weight)
+    torch.nn.init.zeros_(net.final_net[3].bias)
+    local = torch.zeros(1, 2 + 4, 422)
+    local[0, :2, -3:] = torch.tensor([[1.0, 0, 0], [-1.0, 0, 0]])  # the two tokens
+    local[0, 2:, -3:] = torch.tensor([[1.2, 0, 0], [0.8, 0.4, 0], [-1.2, 0, 0], [-0.8, 0, 0]])  # their centroids
+    return net, net.context_from_tokens(torch.randn(1, 2, dim), local)
+
+
+def test_the_segmentation_restricts_the_anchor_to_the_named_centroids():
+    """Segment first, then grasp: logits that pick one centroid put the anchor (mean prior) exactly on it."""
+    net, ctx = _segmenting()
+    assert ctx.fine_parent.tolist() == [[0, 0, 1, 1]] and ctx.fine_share.tolist() == [[0.5, 0.5, 0.5, 0.5]]
+    g, t, text = torch.zeros(1, 3, 7), torch.full((1, 3), 200), torch.randn(1, 1, 32)
+    picked = torch.tensor([[[-30.0, 30.0, -30.0, -30.0]]]).expand(1, 3, 4)
+    with torch.no_grad():
+        eps = net.predict_noise(g, t, text, ctx, segment=picked)
+        unrestricted = net.predict_noise(g, t, text, ctx, segment=torch.full((1, 3, 4), 30.0))
+    ab = net.alpha_bars[200]
+    # x = 0: the posterior-mean noise is -sqrt(1-ab) sqrt(ab) m / v, so it points away from the anchor m
+    anchor = -eps[0, 0, 3:6] * (ab * 0.2**2 + 1 - ab) / ((1 - ab).sqrt() * ab.sqrt())
+    torch.testing.assert_close(anchor, torch.tensor([0.8, 0.4, 0.0]), atol=1e-4, rtol=0)
+    assert not torch.allclose(eps, unrestricted)
+
+
+def test_segment_logits_computed_once_equal_the_per_step_ones():
+    net, ctx = _segmenting()
+    g, t, text = torch.randn(1, 5, 7), torch.full((1, 5), 40), torch.randn(1, 1, 32)
+    with torch.no_grad():
+        once = net.segment_logits(ctx, text).expand(1, 5, -1)
+        torch.testing.assert_close(net.predict_noise(g, t, text, ctx, segment=once), net.predict_noise(g, t, text, ctx))
+    assert once.shape == (1, 5, 4)
+
+
+def test_segment_needs_an_anchor_and_the_fine_centroids():
+    with pytest.raises(InputError, match="anchor"):
+        LGrasp6DNet(32, local_tokens=True, segment=True)
+    net = LGrasp6DNet(32, local_tokens=True, anchor="mixture", segment=True)
+    with pytest.raises(InputError, match="fine"):
+        net.context_from_tokens(torch.randn(1, 128, 32), torch.randn(1, 128, 422))
+    with pytest.raises(InputError, match="segmentation head"):
+        LGrasp6DNet(32).segment_logits(None, torch.randn(1, 1, 32))
