@@ -79,19 +79,20 @@ def _reference_sample(net, schedule, context, text, times, npg, gen):
 
 
 def _form_steps(points, text, g, reps: int) -> dict[tuple[str, str], float]:
-    """One guided step of each guidance form on an anchored network (the shipped architecture), both anchors."""
+    """One guided step of each guidance form on an anchored network, both anchors, and the mixture anchor
+    restricted by the segmentation head (512 fine centroids)."""
     out = {}
     schedule = Schedule.linear()
-    for anchor in ANCHOR_MODES:
+    for anchor, segment in [(a, False) for a in ANCHOR_MODES] + [("mixture", True)]:
         torch.manual_seed(0)
-        net = LGrasp6DNet(DIM, local_tokens=True, anchor=anchor).eval()
+        net = LGrasp6DNet(DIM, local_tokens=True, anchor=anchor, segment=segment).eval()
         net.set_schedule(schedule.alpha_bars)
         context = net.encode_scene(points, fps_start=0)
         emb = guidance_embeddings(net, context, text)
         for name in FORMS:
             guided = GuidedEps(net, context, emb, guidance_form(name))
             guided(g, 100)
-            out[(anchor, name)] = _median_time(lambda guided=guided: guided(g, 100), 20 * reps)
+            out[(anchor + (" + segment" if segment else ""), name)] = _median_time(lambda guided=guided: guided(g, 100), 20 * reps)
     return out
 
 

@@ -47,6 +47,7 @@ from model.train_data import Split, split_ids
 
 METRICS = ("cr", "emd", "cr_twin", "emd_twin", "cfr", "it_s", "target_rate", "confusion_rate", "success_rate", "seg_iou")
 COLLISION_KEYS = ("any", "background", "target", "other", "stem", "bar", "fingers")
+SMALL_OBJECT_POINTS = 150  # an object with fewer points than this (1.8 % of 8192) is "small": markers, hammers, small balls
 _WORD = re.compile(r"[a-z]+")
 
 
@@ -115,12 +116,25 @@ class EvalResult:
     raw_collisions: dict[str, float] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
 
+    def by_size(self) -> dict[str, dict[str, float | int | None]]:
+        """Target rate and grasp success, delivered and raw, of small objects (mask under
+        :data:`SMALL_OBJECT_POINTS` points) and of the others: where thin and small objects fall behind."""
+        out = {}
+        for name, small in (("small", True), ("large", False)):
+            rows = [r for r in self.per_pair if "mask_points" in r and (r["mask_points"] < SMALL_OBJECT_POINTS) == small]
+            cell: dict[str, float | int | None] = {"pairs": len(rows)}
+            for key in ("target_rate", "success_rate"):
+                cell[key] = float(np.mean([r[key] for r in rows])) if rows else None
+                cell[f"raw_{key}"] = float(np.mean([r["raw"][key] for r in rows])) if rows else None
+            out[name] = cell
+        return out
+
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` object: delivered metrics at the top level, the raw ones under ``"raw"`` (same keys)."""
         return {**self.metrics, "collisions": dict(self.collisions),
                 "raw": {**self.raw, "collisions": dict(self.raw_collisions)},
                 "pairs": self.pairs, "pairs_per_metric": dict(self.pairs_per_metric),
-                "skipped_scenes": dict(self.skipped_scenes), **self.settings}
+                "skipped_scenes": dict(self.skipped_scenes), "by_size": self.by_size(), **self.settings}
 
 
 def detection_metrics(
@@ -245,6 +259,8 @@ def evaluate(
         raw.add(raw_values)
         record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values, "passed": out.passed,
                   "raw": raw_values}
+        if pair.obj in masks:
+            record["mask_points"] = int(np.count_nonzero(masks[pair.obj]))
         records.append(record)
         if on_pair is not None:
             on_pair(record)

@@ -10,7 +10,7 @@ from dataclasses import replace
 
 from app.commands.sample import add_sampler_arguments, pipeline_from_args, request_from_args
 from model.errors import LGrasp6DError
-from model.evaluate import evaluate
+from model.evaluate import SMALL_OBJECT_POINTS, evaluate
 from model.ga6d_io import Dataset
 
 LABELS = {
@@ -70,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
     for key in LABELS:
         cells = ["n/a" if m[key] is None else f"{m[key]:.4f}" for m in (result.metrics, result.raw)]
         print(f"{LABELS[key]:<{width}}  {cells[0]:>9}  {cells[1]:>9}  ({result.pairs_per_metric[key]} pairs)")
+    sizes = result.by_size()
+    if sizes["small"]["pairs"] and sizes["large"]["pairs"]:
+        print(f"target rate by object size (small: under {SMALL_OBJECT_POINTS} points), delivered / raw: " + ", ".join(
+            f"{k} {v['target_rate']:.3f} / {v['raw_target_rate']:.3f} ({v['pairs']} pairs)" for k, v in sizes.items()))
     for name, coll in (("delivered", result.collisions), ("raw", result.raw_collisions)):
         if coll:
             print(f"collisions, {name}: " + ", ".join(f"{k} {v:.3f}" for k, v in coll.items()))

@@ -10,7 +10,7 @@ import torch
 
 from model.checkpoint import save_checkpoint
 from model.detector import Detector, _shared_encoder
-from model.evaluate import COLLISION_KEYS, METRICS, eval_pairs, evaluate, final_noun, has_same_category_distractor
+from model.evaluate import COLLISION_KEYS, METRICS, SMALL_OBJECT_POINTS, eval_pairs, evaluate, final_noun, has_same_category_distractor
 from model.ga6d_io import Dataset, write_mask, write_points, write_prompts
 from model.network import LGrasp6DNet
 from model.pipeline import DetectRequest
@@ -53,6 +53,11 @@ def test_complete_scenes_use_every_metric(detector, scenes):
     assert out["cr_twin"] >= out["cr"] - 1e-12 and out["raw"]["cr_twin"] >= out["raw"]["cr"] - 1e-12
     assert out["success_rate"] <= min(out["cfr"], out["target_rate"]) + 1e-12
     assert all(r["passed"] <= 6 for r in result.per_pair)
+    sizes = out["by_size"]
+    assert sizes["small"]["pairs"] + sizes["large"]["pairs"] == 4
+    small = [r for r in result.per_pair if r["mask_points"] < SMALL_OBJECT_POINTS]
+    if small:
+        assert sizes["small"]["target_rate"] == pytest.approx(np.mean([r["target_rate"] for r in small]))
     assert 0 <= out["cr"] <= 1 and out["emd"] > 0 and 0 <= out["cfr"] <= 1 and out["it_s"] > 0
     assert 0 <= out["target_rate"] <= 1 and 0 <= out["confusion_rate"] <= 1
     assert len(result.per_pair) == 4 and result.per_pair[0]["scene"] == eval_pairs(scenes, "test")[0][0].scene_id
