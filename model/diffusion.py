@@ -217,7 +217,8 @@ class GuidedEps:
         if self.k and self.form.edits_attention:
             eps = self._where(g_all, t, text, n, segment)
         else:
-            eps = self.net.predict_noise(g_all, t, text, self.context, segment=segment)[0]
+            extra = {} if segment is None else {"segment": segment}  # duck-typed predictors take no segment
+            eps = self.net.predict_noise(g_all, t, text, self.context, **extra)[0]
             if self.k:
                 parts = eps.split(n)
                 e0 = parts[0] if self.form.needs_null else None

@@ -251,10 +251,8 @@ def evaluate(
         values = detection_metrics(points, out.poses, out.widths, out.vectors, it_s=out.timings["total"], **kw)
         r = out.raw_sample
         raw_values = detection_metrics(points, r.poses, r.widths, r.vectors, it_s=out.raw.total_s, **kw)
-        if pipeline.detector.net.segment and pair.obj in masks:  # the head's mask of the named object, at p > 0.5
-            encoded = pipeline.scenes.get(pipeline.detector, points, request.seed)
-            prob = pipeline.detector.segment(points, pair.prompt, seed=request.seed, scene=encoded)
-            values["seg_iou"] = raw_values["seg_iou"] = mask_iou(prob > 0.5, masks[pair.obj])
+        if out.segment is not None and pair.obj in masks:  # the head's mask of the named object, at p > 0.5
+            values["seg_iou"] = raw_values["seg_iou"] = mask_iou(out.segment > 0.5, masks[pair.obj])
         delivered.add(values)
         raw.add(raw_values)
         record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values, "passed": out.passed,

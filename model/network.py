@@ -320,8 +320,11 @@ class LGrasp6DNet(nn.Module):
             pi = pi / pi.sum(-1, keepdim=True).clamp_min(1e-12)
             positions = context.fine_positions
         if self.anchor == "mixture":
-            offsets = x.unsqueeze(-2) - ab.sqrt().unsqueeze(-1) * positions.unsqueeze(1)  # (B, G, n, 3)
-            logits = torch.log(pi.clamp_min(1e-12)) - offsets.pow(2).sum(-1) / (2 * var)
+            # |x - sqrt(ab) p_k|^2 = |x|^2 - 2 sqrt(ab) x.p_k + ab |p_k|^2; |x|^2 is the same for every k and cancels
+            # in the softmax, so one (G x 3) @ (3 x n) product replaces a (G, n, 3) tensor of offsets
+            cross = x @ positions.transpose(1, 2)  # (B, G, n)
+            square = positions.pow(2).sum(-1).unsqueeze(1)  # (B, 1, n)
+            logits = torch.log(pi.clamp_min(1e-12)) - (ab * square - 2 * ab.sqrt() * cross) / (2 * var)
             anchor = torch.softmax(logits, -1) @ positions  # (B, G, 3)
         else:
             anchor = pi @ positions

@@ -164,6 +164,7 @@ class Delivery:
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage and "total"
     evaluator: str | None = None  # which evaluator ranked (None: support)
     guidance: str | None = None  # the form and scales used, e.g. "paper w=0.2" (None without NPG)
+    segment: np.ndarray | None = None  # (N,) probability that each point is the named object (a segmenting checkpoint)
 
     @property
     def raw_sample(self) -> Detection:
@@ -356,6 +357,7 @@ class Pipeline:
         timings = {"encode": t_enc - start + raw.encode_s, "sample": raw.sample_s, "check": t_check - t_sample,
                    "repair": t_repair - t_check, "score": t_score - t_repair, "total": t_score - start}
         form = self.detector.form(request.guidance, request.w, request.w_neg).describe() if npg else None
+        segment = self.detector.segment(pts, request.prompt, seed=request.seed, scene=scene) if self.detector.net.segment else None
         return Delivery(request, npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
-                        None if request.raw or evaluator is None else evaluator.name, form)
+                        None if request.raw or evaluator is None else evaluator.name, form, segment)
 

@@ -1,7 +1,8 @@
 """The Results panel: the grippers as they denoise and land, the readout, the best-first list, export.
 
 Delivered grippers are coloured by their checks (or by another panel through the session's
-``colours`` feed, e.g. reachability); a click picks one, and the panel shows its details.
+``colours`` feed, e.g. reachability); a click picks one, and the panel shows its details. With a
+segmenting checkpoint, "Show segmentation" marks the points its head gives to the named object.
 """
 
 from __future__ import annotations
@@ -17,6 +18,10 @@ from model.detector import Progress
 from model.errors import LGrasp6DError
 
 CLICK_HINT = "Click a gripper for its pose, width and checks."
+SEGMENT_NODE = "/world/segmentation"
+SEGMENT_RGB = np.array([255, 0, 200], np.uint8)
+SEGMENT_POINT_SIZE = 0.0055  # over the cloud's 4 mm points
+NUDGE = 0.002  # m towards the sensor, so the marks sit in front of the points they mark
 
 
 class ResultsPanel:
@@ -29,10 +34,17 @@ class ResultsPanel:
             self.readout = gui.add_markdown("")
             self.grasp_info = gui.add_markdown("")
             self.grasp_list = gui.add_markdown("")
+            self.show_segment = gui.add_checkbox(
+                "Show segmentation", initial_value=False, disabled=True,
+                hint="the points the checkpoint's segmentation head gives to the named object (p > 0.5): "
+                     "where it lets grasps land")
             self.export_json = gui.add_button("Export JSON", disabled=True)
             self.export_npz = gui.add_button("Export NPZ", disabled=True)
         self.export_json.on_click(lambda _: self.export("json"))
         self.export_npz.on_click(lambda _: self.export("npz"))
+        self.show_segment.on_update(lambda _: self._draw_segment())
+        self._segment: np.ndarray | None = None
+        self._segment_node = None
         api, atomic = session.scene_api, session.target.atomic
         self.denoising = GripperNode(api, "/world/grasps/denoising", atomic=atomic)
         self.detected = GripperNode(api, "/world/grasps/detected", on_click=session.pick, atomic=atomic)
@@ -52,6 +64,9 @@ class ResultsPanel:
         self.readout.content = "" if s.detector else f"**No model loaded:** {s.detector_error}"
         self.grasp_info.content = self.grasp_list.content = ""
         self.export_json.disabled = self.export_npz.disabled = True
+        self._segment = None
+        self.show_segment.disabled = True
+        self._draw_segment()
 
     def _notice(self, text: str) -> None:
         self.readout.content = text
@@ -78,6 +93,25 @@ class ResultsPanel:
         self.grasp_list.content = readouts.best_first_table(result)
         self.grasp_info.content = CLICK_HINT
         self.export_json.disabled = self.export_npz.disabled = False
+        self._segment = result.delivery.segment
+        self.show_segment.disabled = self._segment is None
+        self._draw_segment()
+
+    def _draw_segment(self) -> None:
+        scene = self.session.scene
+        keep = None
+        if self.show_segment.value and self._segment is not None and scene is not None and len(self._segment) == len(scene.points):
+            keep = self._segment > 0.5
+        if keep is None or not keep.any():
+            if self._segment_node is not None:
+                self._segment_node.remove()
+                self._segment_node = None
+            return
+        xyz = scene.points[keep, :3]
+        xyz = xyz * (1.0 - NUDGE / np.maximum(np.linalg.norm(xyz, axis=1, keepdims=True), NUDGE * 2))
+        self._segment_node = self.session.scene_api.add_point_cloud(
+            SEGMENT_NODE, xyz.astype(np.float32), np.broadcast_to(SEGMENT_RGB, (int(keep.sum()), 3)).copy(),
+            point_size=SEGMENT_POINT_SIZE, point_shape="rounded", precision="float32")
 
     def _picked(self, index: int) -> None:
         r = self.session.result

@@ -250,3 +250,28 @@ def test_the_guidance_form_dropdown_resamples_with_the_forms_own_scales(tab, det
     again = tab.session.wait()
     assert not tab.prompt.w_neg.visible and tab.prompt.w.value == detector.default_form.w
     np.testing.assert_allclose(again.detection.poses, first.detection.poses)
+
+
+def test_a_segmenting_checkpoint_shows_its_segmentation(server, tmp_path):
+    import torch
+
+    from model.checkpoint import save_checkpoint
+    from model.network import LGrasp6DNet
+
+    torch.manual_seed(0)
+    cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized", "anchor": "mixture", "local_tokens": True,
+           "representation": "centred", "segment": True}
+    net = LGrasp6DNet(384, local_tokens=True, anchor="mixture", segment=True)
+    torch.nn.init.constant_(net.seg_bias, 0.5)  # a random head that gives some points p > 0.5
+    seg = Detector.from_checkpoint(save_checkpoint(tmp_path / "seg.pt", net.state_dict(), cfg, "minilm"), device="cpu")
+    tab = ViewerTab(ViewerSession(server, open_source(REPO / "scenes"), seg))
+    assert tab.results.show_segment.disabled, "nothing to show before a detection"
+    tab.prompt.n_slider.value = 8
+    tab.prompt.prompt.value = tab.session.scene.prompts[0]
+    result = tab.session.wait()
+    assert result.delivery.segment.shape == (len(tab.session.scene.points),)
+    assert not tab.results.show_segment.disabled and tab.results._segment_node is None
+    tab.results.show_segment.value = True
+    assert tab.results._segment_node is not None
+    tab.results.show_segment.value = False
+    assert tab.results._segment_node is None
