@@ -28,12 +28,8 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
-from annotate.lift import cloud_from_depth, lift_rects, scene_seed
-from annotate.lift_convention import intrinsics
-from annotate.grasp_filters import SceneCollider, apply_filters
 from annotate.render import TABLE_LABEL
 from annotate.scene_layout import Layout, PlacedObject, in_view, look_at
-from model import ga6d_io
 
 STYLES = ("tabletop", "ga6d")
 
@@ -158,32 +154,3 @@ def generated_colours(
     rgb *= _uniform(rng, colours.brightness) / max(float(np.clip(rgb, 0, 1).max(-1).mean()), 1e-3)
     rgb += rng.normal(0.0, _uniform(rng, colours.grain), rgb.shape)
     return np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
-
-
-@dataclass
-class LiftedGrasps:
-    """One object's grasps after lifting and the filters, and how many the filters dropped."""
-
-    grasps: ga6d_io.Grasps
-    rectangles: int
-    dropped: int
-
-
-def lift_object(
-    points: np.ndarray, mask3d: np.ndarray, rects: np.ndarray, depth: np.ndarray, mask2d: np.ndarray,
-    collider: SceneCollider,
-) -> LiftedGrasps:
-    """Rectangles ``(N, 6)`` of one object -> the 6-DoF grasps that survive lifting and the project's filters."""
-    K = intrinsics(depth.shape[1], depth.shape[0])
-    lifted = apply_filters(points, mask3d, lift_rects(rects, depth, mask2d, K), collider)
-    ok = lifted.passed()
-    return LiftedGrasps(ga6d_io.Grasps(lifted.poses[ok], lifted.widths[ok]), len(ok), int((~ok).sum()))
-
-
-def lift_frame(
-    sid: str, image: np.ndarray, depth: np.ndarray, masks2d: dict[int, np.ndarray]
-) -> tuple[np.ndarray, dict[int, np.ndarray], SceneCollider]:
-    """The full frame back-projected to 8192 coloured points, each object's 3D mask, and the scene's collider."""
-    K = intrinsics(depth.shape[1], depth.shape[0])
-    points, masks = cloud_from_depth(image, depth, masks2d, K, scene_seed(sid))
-    return points, masks, SceneCollider(points)

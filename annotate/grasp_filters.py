@@ -16,7 +16,7 @@ from __future__ import annotations
 import fcl
 import numpy as np
 
-from annotate.lift import LiftedObject
+from annotate.lift import LiftedObject, LiftedScene
 from model.gripper import FINGER_TIP, HALF_SPAN, RADIUS, REFERENCE_WIDTH, STEM_TOP, points_in_closing_volume
 
 POINT_RADIUS = 1e-4  # m: a scene point as a sphere; any positive size below the data's precision
@@ -76,3 +76,11 @@ def apply_filters(points: np.ndarray, mask: np.ndarray | None, obj: LiftedObject
         for k, i in enumerate(idx):
             reasons[i] = "collision" if hit[k] else None if on_object[k] else "misses_object"
     return LiftedObject(obj.poses, obj.widths, reasons, obj.rects)
+
+
+def filter_scene(lifted: LiftedScene) -> LiftedScene:
+    """Every object of a lifted scene through :func:`apply_filters`, against one collider of its points."""
+    collider = SceneCollider(lifted.points)
+    for i, obj in lifted.objects.items():
+        lifted.objects[i] = apply_filters(lifted.points, lifted.masks.get(i), obj, collider)
+    return lifted

@@ -21,7 +21,7 @@ from PIL import Image
 from tqdm import tqdm
 
 from annotate.ga2d_io import GA2DDataset
-from annotate.grasp_filters import SceneCollider, apply_filters
+from annotate.grasp_filters import filter_scene
 from annotate.lift import LiftedScene, lift_geometry
 from annotate.review_store import ReviewStore, default_store_path
 from model import ga6d_io
@@ -91,11 +91,7 @@ def _lift_one(src: str, depth_dir: str, scene_id: str) -> LiftedScene:
         raise DatasetError(f"grasp_label_positive/{scene_id}_*.pt", "no grasp labels")
     depth = load_depth_map(Path(depth_dir), scene_id)
     prompts = scene.prompts or []
-    lifted = lift_geometry(scene_id, scene.image, depth, scene.masks, scene.rects, prompts)
-    collider = SceneCollider(lifted.points)
-    for i, obj in lifted.objects.items():
-        lifted.objects[i] = apply_filters(lifted.points, lifted.masks.get(i), obj, collider)
-    return lifted
+    return filter_scene(lift_geometry(scene_id, scene.image, depth, scene.masks, scene.rects, prompts))
 
 
 def _write(out: Path, store: ReviewStore, lifted: LiftedScene) -> Counter:

@@ -22,8 +22,10 @@ from tqdm import tqdm
 
 from annotate import ga2d_io
 from annotate.antipodal import sample_object_grasps
-from annotate.ga6d_style import STYLES, close_up, generated_colours, lift_frame, lift_object, monocular_depth
+from annotate.ga6d_style import STYLES, close_up, generated_colours, monocular_depth
 from annotate.grasp_checks import GraspChecker, surface_samples
+from annotate.grasp_filters import filter_scene
+from annotate.lift import lift_geometry
 from annotate.prompts import TEMPLATES, noun_phrases
 from annotate.rect_grasps import sample_rect_grasps
 from annotate.render import Renderer, SceneGeometry
@@ -115,15 +117,15 @@ def _lifted_attempt(sid, rng, layout, renderer, samples, checker, phrases) -> Sy
     mono = monocular_depth(depth, label_image, rng)
     colours = generated_colours(image, label_image, rng)
     masks2d = {i: label_image == i for i in objects}
-    points, masks3d, collider = lift_frame(sid, colours, mono, masks2d)
+    enough = {i: r for i, r in rects.items() if len(r) >= MIN_OBJECT_GRASPS}
+    lifted = filter_scene(lift_geometry(sid, colours, mono, masks2d, enough, []))  # what `lgrasp6d lift` does
+    points, masks3d = lifted.points, lifted.masks
     labelled, grasps = [], []
-    for i in objects:
-        if not masks3d[i].any() or len(rects[i]) < MIN_OBJECT_GRASPS:
-            continue
-        lifted = lift_object(points, masks3d[i], rects[i], mono, masks2d[i], collider)
-        if len(lifted.grasps.widths) >= MIN_OBJECT_GRASPS:
+    for i, obj in lifted.objects.items():
+        ok = obj.passed()
+        if masks3d[i].any() and ok.sum() >= MIN_OBJECT_GRASPS:
             labelled.append(i)
-            grasps.append(lifted.grasps)
+            grasps.append(ga6d_io.Grasps(obj.poses[ok], obj.widths[ok]))
     if len(labelled) < MIN_OBJECTS:
         return None
     prompts = [str(rng.choice(TEMPLATES)).format(phrases[i]) for i in labelled]

@@ -180,16 +180,15 @@ class LGrasp6DNet(nn.Module):
 
     def context_from_tokens(self, tokens: torch.Tensor, local: torch.Tensor | None = None) -> SceneContext:
         """Project tokens ``(B, n, D)`` (plus ``token_local(local)`` when given) to keys and values, once."""
+        B, n, D = tokens.shape
+        fine = None
         if local is not None:
             if not self.local_tokens:
                 raise InputError("local token descriptions given to a network built without local_tokens")
-            tokens = tokens + self.token_local(local[:, : tokens.shape[1]])
+            local, fine = local[:, :n], (local[:, n:] if local.shape[1] > n else None)  # fine centroids follow the tokens
+            tokens = tokens + self.token_local(local)
         elif self.local_tokens:
             raise InputError("this network needs the tokens' local descriptions (local_tokens=True)")
-        B, n, D = tokens.shape
-        fine = None
-        if local is not None and local.shape[1] > n:
-            local, fine = local[:, :n], local[:, n:]
         if self.segment and fine is None:
             raise InputError("this network segments the fine centroids: encode with encode_tokens (their descriptions follow the tokens')")
         _, w_k, w_v = self.cross_attention.in_proj_weight.chunk(3)

@@ -310,8 +310,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool, rank: int, world: int
         _init_from(net, Path(cfg.init), cfg.text_encoder, encoder.dim)
     tokens = _frozen_tokens(net, pairs, device, cfg.seed, cfg.token_views, cfg.token_cache) if cfg.freeze_encoder else None
     targets = _token_targets(pairs, tokens) if cfg.ground_weight > 0 else None  # (per pair, per scene)
-    objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight, cfg.negative_branch,
-                          cfg.segment_weight if cfg.segment else 0.0)
+    objective = Objective(net, schedule, cfg.p_uncond, cfg.ground_weight, cfg.negative_branch, cfg.segment_weight)
     model = torch.nn.parallel.DistributedDataParallel(objective) if world > 1 else objective
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)

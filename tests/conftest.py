@@ -151,6 +151,22 @@ class DevTools:
         """The value of a JavaScript expression in the page."""
         return self.call("Runtime.evaluate", expression=expression, returnByValue=True).get("result", {}).get("value")
 
+    def focus_text_box_before(self, button: str) -> bool:
+        """Focus the last text box above the button labelled ``button`` (a panel's text field); False until both exist."""
+        return self.evaluate(FOCUS_TEXT_BOX_BEFORE % json.dumps(button)) is True
+
+
+FOCUS_TEXT_BOX_BEFORE = """(() => {
+  const button = [...document.querySelectorAll('button')].find(b => b.textContent.trim() === %s);
+  if (!button) return false;
+  const boxes = [...document.querySelectorAll('input')].filter(
+      i => i.type === 'text' && button.compareDocumentPosition(i) & Node.DOCUMENT_POSITION_PRECEDING);
+  const box = boxes[boxes.length - 1];
+  if (!box) return false;
+  box.focus();
+  return box === document.activeElement;
+})()"""
+
 
 @pytest.fixture
 def chromium(tmp_path):

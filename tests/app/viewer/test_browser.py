@@ -82,16 +82,6 @@ def test_chromium_renders_the_scene_and_the_detected_grippers(ckpt, tmp_path, ch
         viewer.stop()
 
 
-PROMPT_BOX = """(() => {  // the text box just before the Detect button: the Prompt panel's first widget
-  const detect = [...document.querySelectorAll('button')].find(b => b.textContent.trim() === 'Detect');
-  const boxes = [...document.querySelectorAll('input')].filter(
-      i => i.type === 'text' && detect.compareDocumentPosition(i) & Node.DOCUMENT_POSITION_PRECEDING);
-  const box = boxes[boxes.length - 1];
-  box.focus();
-  return box === document.activeElement;
-})()"""
-
-
 def test_a_prompt_typed_in_chromium_detects_and_export_downloads_the_ranked_list(ckpt, tmp_path, chromium):
     downloads = tmp_path / "downloads"
     downloads.mkdir()
@@ -104,7 +94,7 @@ def test_a_prompt_typed_in_chromium_detects_and_export_downloads_the_ranked_list
         devtools.wait_until(lambda: any(s.scene is not None for s in list(viewer.sessions.values())), 90, "the viewer to open a scene")
         session = next(iter(viewer.sessions.values()))
         prompt = session.scene.prompts[1]
-        devtools.wait_until(lambda: devtools.evaluate(PROMPT_BOX) is True, 60, "the prompt box")
+        devtools.wait_until(lambda: devtools.focus_text_box_before("Detect"), 60, "the prompt box")  # the Prompt panel's first widget
         devtools.call("Input.insertText", text=prompt)  # as typed: the box's value changes in the page, viser sends it
         for kind in ("keyDown", "keyUp"):
             devtools.call("Input.dispatchKeyEvent", type=kind, key="Enter", code="Enter", windowsVirtualKeyCode=13)

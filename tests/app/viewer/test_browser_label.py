@@ -32,17 +32,6 @@ CLICK_LABELLED = """(() => {
   return true;
 })()"""
 
-LABEL_PROMPT_BOX = """(() => {  // the text box just before the Label panel's Name button
-  const name = [...document.querySelectorAll('button')].find(b => b.textContent.trim() === 'Name');
-  if (!name) return false;
-  const boxes = [...document.querySelectorAll('input')].filter(
-      i => i.type === 'text' && name.compareDocumentPosition(i) & Node.DOCUMENT_POSITION_PRECEDING);
-  const box = boxes[boxes.length - 1];
-  box.focus();
-  return box === document.activeElement;
-})()"""
-
-
 def _button(text: str) -> str:
     return f"[...document.querySelectorAll('button')].find(b => b.textContent.trim() === {text!r})"
 
@@ -105,7 +94,7 @@ def test_a_box_dragged_in_chromium_is_named_saved_and_loads_back(samples_root, t
         assert len(panel.labels) == 1 and np.array_equal(panel.labels.owner == 0, expected)
 
         prompt = "grasp the thing in the box"
-        devtools.wait_until(lambda: devtools.evaluate(LABEL_PROMPT_BOX) is True, 30, "the Label panel's prompt box")
+        devtools.wait_until(lambda: devtools.focus_text_box_before("Name"), 30, "the Label panel's prompt box")
         devtools.call("Input.insertText", text=prompt)
         devtools.wait_until(lambda: panel.prompt.value == prompt, 30, "the typed prompt to reach the viewer")
         devtools.evaluate(f"{_button('Name')}.click()")
