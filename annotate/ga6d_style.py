@@ -3,7 +3,8 @@
 The dataset's clouds are generated images back-projected through a depth estimator, so the whole
 frame becomes points, objects are smooth relief on a background surface whose depth and tilt are
 only roughly right, and edges bleed into the background. This module reproduces that recipe on
-our rendered tabletops (``lgrasp6d synth --style ga6d``):
+our rendered tabletops (``lgrasp6d synth --style ga6d``; :mod:`annotate.synth` runs the steps, this
+module holds the camera, depth and colour changes):
 
 1. render the 2D layout exactly (image, z-depth, masks, rectangle grasps; :mod:`annotate.synth`);
 2. :func:`monocular_depth`: replace the exact depth by what an estimator returns — the table is
