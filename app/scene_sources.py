@@ -22,6 +22,7 @@ from typing import Protocol
 
 import numpy as np
 
+from app.cloud_files import MAX_CLOUD_BYTES, read_capped_bytes, read_cloud_file  # noqa: F401 (MAX_CLOUD_BYTES is re-exported)
 from app.cloud_prep import Workspace, as_xyzrgb, depth_to_points, prepare
 from model.errors import DatasetError, InputError
 from model.ga6d_io import KINDS, Dataset, Grasps
@@ -29,7 +30,6 @@ from model.npy import loads_npy
 
 CLOUD_SUFFIXES = (".ply", ".pcd", ".npy")
 FRAME_FILES = ("color.png", "depth.png", "intrinsics.json")
-MAX_CLOUD_BYTES = 512 * 1024 * 1024
 
 
 @dataclass
@@ -108,22 +108,9 @@ class DatasetSource:
 
 def _read_cloud(path: Path) -> np.ndarray:
     """A ``.npy`` / ``.ply`` / ``.pcd`` file -> ``(N, 3 or 6)`` array (colours as stored)."""
-    size = path.stat().st_size
-    if size == 0:
-        raise DatasetError(path.name, "empty file")
-    if size > MAX_CLOUD_BYTES:
-        raise DatasetError(path.name, f"{size} bytes is more than the {MAX_CLOUD_BYTES} a point cloud may have")
-    if path.suffix == ".npy":
-        return loads_npy(path.read_bytes(), path.name)
-    import open3d as o3d  # heavy import, only for the formats that need it
-
-    pcd = o3d.io.read_point_cloud(str(path))
-    xyz = np.asarray(pcd.points)
-    if xyz.shape[0] == 0:
-        raise DatasetError(path.name, "no points could be read (not a point cloud, or a truncated file)")
-    if pcd.has_colors():
-        return np.concatenate([xyz, np.asarray(pcd.colors)], 1)
-    return xyz
+    if path.suffix.lower() == ".npy":
+        return loads_npy(read_capped_bytes(path), path.name)
+    return read_cloud_file(path)
 
 
 class CloudFolderSource:
