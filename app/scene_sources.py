@@ -2,7 +2,7 @@
 
 * a Grasp-Anything-6D dataset (folders or zips; :class:`model.ga6d_io.Dataset`): points, masks,
   prompts and ground-truth grasps, whatever of them a scene has;
-* a folder of point-cloud files: ``.ply`` / ``.pcd`` (read by Open3D) or ``.npy`` ``(N, 3)`` /
+* a folder of point-cloud files: ``.ply`` / ``.pcd`` (read strictly by :mod:`app.cloud_files`) or ``.npy`` ``(N, 3)`` /
   ``(N, 6)`` (xyz metres in the camera frame, then rgb in 0..1 or 0..255);
 * RGB-D frames: a folder holding ``color.png``, ``depth.png`` and ``intrinsics.json``
   (``fx``, ``fy``, ``cx``, ``cy`` in pixels, ``depth_scale``: raw depth units per metre), or a

@@ -15,3 +15,14 @@ GUIDANCE_SCALES: dict[str, tuple[float, float | None]] = {
     "perp": (1.0, 0.5),
     "where": (1.0, None),
 }
+
+# The bounds of one detection request, the same in the API, the viewer and the commands
+# (model.pipeline.DetectRequest.check_bounds): a shared service must not be asked for 75 s of work.
+MAX_GRASPS = 1024  # grasps returned per prompt
+MAX_GRASPS_LARGE = 16384  # the commands' --allow-large-n (a batch job on one's own machine)
+MAX_STEPS = 200  # DDIM steps (T)
+MAX_PROMPT = 300  # characters of a prompt or a negative prompt
+MAX_NEGATIVES = 8
+MAX_OVERSAMPLE = 8  # K
+MAX_W = 10.0  # guidance scales w and w_neg
+MAX_SEED = 2**31 - 1

@@ -34,6 +34,8 @@ import numpy as np
 
 from model.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points, _digest
 from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS  # noqa: F401 (DEFAULT_STEPS: see steps)
+from model.defaults import (MAX_GRASPS, MAX_GRASPS_LARGE, MAX_NEGATIVES, MAX_OVERSAMPLE, MAX_PROMPT, MAX_SEED, MAX_STEPS,
+                            MAX_W)
 from model.diffusion import NegativeMode
 from model.errors import InputError
 from model.grasp import MAX_WIDTH, poses_to_vectors
@@ -99,6 +101,30 @@ class DetectRequest:
     raw: bool = False
     oversample: int = DEFAULT_OVERSAMPLE
     repair: bool = True
+    large_n: bool = False  # n up to MAX_GRASPS_LARGE: the commands' --allow-large-n, never the API's
+
+    def check_bounds(self) -> None:
+        """Refuse a request outside the limits every front end shares (one-line InputError), before any model is loaded."""
+        if not isinstance(self.prompt, str) or not self.prompt.strip():
+            raise InputError("the prompt is empty: name the object to grasp, e.g. 'grasp the blue mug'")
+        if len(self.prompt) > MAX_PROMPT:
+            raise InputError(f"the prompt has {len(self.prompt)} characters; at most {MAX_PROMPT} are allowed")
+        cap = MAX_GRASPS_LARGE if self.large_n else MAX_GRASPS
+        _integer_in("n (grasps returned)", self.n, 1, cap,
+                    "" if self.large_n else f"; up to {MAX_GRASPS_LARGE} with --allow-large-n")
+        if self.steps is not None:
+            _integer_in("steps", self.steps, 1, MAX_STEPS)
+        _integer_in("oversample", self.oversample, 1, MAX_OVERSAMPLE)
+        _integer_in("seed", self.seed, 0, MAX_SEED)
+        for name, value in (("w", self.w), ("w_neg", self.w_neg)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float, np.floating))
+                                      or not 0.0 <= float(value) <= MAX_W):
+                raise InputError(f"{name} must be a number in 0..{MAX_W:g}, got {value!r}")
+        if len(self.negatives) > MAX_NEGATIVES:
+            raise InputError(f"{len(self.negatives)} negative prompts; at most {MAX_NEGATIVES} are allowed")
+        for text in self.negatives:
+            if not isinstance(text, str) or not text.strip() or len(text) > MAX_PROMPT:
+                raise InputError(f"negative prompts must be 1..{MAX_PROMPT} characters, got {str(text)[:40]!r}")
 
     def resolved_negative_mode(self, npg: bool) -> NegativeMode:
         """The negative-prompt mode this request uses under guidance ``npg`` (one rule for every front end)."""
@@ -267,6 +293,11 @@ def deliver_order(passed: np.ndarray, score: np.ndarray, n: int) -> np.ndarray:
     return order[:n]
 
 
+def _integer_in(name: str, value: Any, low: int, high: int, hint: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+        raise InputError(f"{name} must be an integer in {low}..{high}, got {value!r}{hint}")
+
+
 # -- the pipeline -----------------------------------------------------------------------------------
 class Pipeline:
     """A detector (and the grasp evaluator its checkpoint carries) behind :meth:`run`; one per process is enough."""
@@ -282,11 +313,9 @@ class Pipeline:
 
     def validate(self, request: DetectRequest) -> bool:
         """Check a request before it is queued (one-line InputError); the guidance it will use."""
+        request.check_bounds()
         det = self.detector
         det.check_request(request.prompt, request.n, request.sampler, request.steps)
-        k = request.oversample
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-            raise InputError(f"oversample must be an integer >= 1, got {k!r}")
         npg = det.guidance(request.npg)
         mode = request.resolved_negative_mode(npg)
         det.form(request.guidance, request.w, request.w_neg, npg=npg)  # refuses scales or a form this model cannot use
@@ -361,3 +390,20 @@ class Pipeline:
         return Delivery(request, npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
                         None if request.raw or evaluator is None else evaluator.name, form, segment)
 
+
+
+def warm_up(detector: Detector) -> float:
+    """Run one small detection on a made-up tabletop so a server's first real request is not its slowest; seconds taken.
+
+    The first detection in a process pays for lazy work (text-encoder weights, torch's first kernels,
+    the checks' first calls); a front end calls this before it prints its address. Its scene
+    encoding is dropped with the throwaway pipeline, so no cache holds it.
+    """
+    start = time.perf_counter()
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.3, 0.3, 7000), rng.uniform(-0.2, 0.2, 7000), np.full(7000, 0.75)])
+    box = rng.uniform([-0.04, -0.04, 0.65], [0.04, 0.04, 0.75], (1192, 3))
+    xyz = np.concatenate([table, box])
+    rgb = np.concatenate([np.full((7000, 3), 0.6), np.tile([0.1, 0.2, 0.8], (1192, 1))])
+    Pipeline(detector, cache_size=1).run(np.column_stack([xyz, rgb]), DetectRequest("grasp the blue box", n=8, steps=2))
+    return time.perf_counter() - start

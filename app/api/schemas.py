@@ -6,14 +6,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS
+from model.defaults import (DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, MAX_GRASPS, MAX_NEGATIVES,
+                            MAX_OVERSAMPLE, MAX_PROMPT, MAX_SEED, MAX_STEPS, MAX_W)
 from model.guidance import FORMS
-
-MAX_GRASPS = 1024
-MAX_STEPS = 200
-MAX_PROMPT = 300
-MAX_NEGATIVES = 8
-MAX_OVERSAMPLE = 8
 
 Matrix4 = list[list[float]]
 
@@ -28,12 +23,12 @@ class DetectParams(BaseModel):
     n: int = Field(DEFAULT_N, ge=1, le=MAX_GRASPS, description="number of grasps returned")
     sampler: Literal["ddim", "ddpm"] = DEFAULT_SAMPLER
     steps: int = Field(DEFAULT_STEPS, ge=1, le=MAX_STEPS, description="DDIM steps (DDPM always runs all T = 200)")
-    w: float | None = Field(None, ge=0.0, le=10.0, description="the guidance form's scale (default: the checkpoint's for its form, else the form's own)")
+    w: float | None = Field(None, ge=0.0, le=MAX_W, description="the guidance form's scale (default: the checkpoint's for its form, else the form's own)")
     npg: bool | None = Field(None, description="negative prompt guidance on/off (default: the checkpoint's choice)")
     guidance: Literal[FORMS] | None = Field(None, description="guidance form: paper, cfg, composable, perp or where (default: the checkpoint's)")
-    w_neg: float | None = Field(None, ge=0.0, le=10.0, description="negative strength of the composable and perp forms (default: the form's)")
+    w_neg: float | None = Field(None, ge=0.0, le=MAX_W, description="negative strength of the composable and perp forms (default: the form's)")
     negatives: list[str] = Field(default_factory=list, max_length=MAX_NEGATIVES, description="prompts not to grasp")
-    seed: int = Field(0, ge=0, le=2**31 - 1)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
     raw: bool = Field(False, description="return the diffusion samples as drawn: no filtering, repair or ranking")
     oversample: int = Field(DEFAULT_OVERSAMPLE, ge=1, le=MAX_OVERSAMPLE, description="candidates sampled per returned grasp (K)")
     repair: bool = Field(True, description="try to free colliding grasps (back off, open wider, small turns)")

@@ -22,6 +22,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         dataset = Dataset(args.dataset)
     except DatasetError as exc:
+        if args.json:  # a script reading stdout gets JSON either way
+            print(json.dumps({"dataset": str(args.dataset), "error": str(exc)}))
         print(f"lgrasp6d info: error: {exc}", file=sys.stderr)
         return 2
     n = len(dataset)

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, GUIDANCE_SCALES
+from model.defaults import (DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, GUIDANCE_SCALES, MAX_GRASPS,
+                            MAX_GRASPS_LARGE, MAX_OVERSAMPLE, MAX_STEPS)
 from model.detector import Detector
 from model.errors import LGrasp6DError
 from model.default_checkpoint import resolve_checkpoint
@@ -40,14 +41,16 @@ def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by every command that detects: one detection request (``model.pipeline.DetectRequest``)."""
     parser.add_argument("--checkpoint", help="checkpoint file (default: checkpoints/lgrasp6d-minilm.pt in the repository, if present)")
     parser.add_argument("--data", required=True, help="a Grasp-Anything-6D folder")
-    parser.add_argument("--n", type=int, default=DEFAULT_N, help=f"grasps returned per prompt (default {DEFAULT_N})")
+    parser.add_argument("--n", type=int, default=DEFAULT_N, help=f"grasps returned per prompt, 1..{MAX_GRASPS} (default {DEFAULT_N})")
+    parser.add_argument("--allow-large-n", action="store_true",
+                        help=f"allow --n up to {MAX_GRASPS_LARGE} (minutes and gigabytes of work: a batch job, not the API)")
     parser.add_argument("--sampler", choices=("ddpm", "ddim"), default=DEFAULT_SAMPLER, help="ddim (default) or ddpm (all T steps)")
-    parser.add_argument("--steps", type=int, help=f"DDIM steps 1..T (default {DEFAULT_STEPS}); DDPM runs all T")
+    parser.add_argument("--steps", type=int, help=f"DDIM steps 1..{MAX_STEPS} (default {DEFAULT_STEPS}); DDPM runs all T")
     add_guidance_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="random seed: the same seed gives the same grasps")
     parser.add_argument("--raw", action="store_true", help="the plain diffusion samples as drawn: no checks-based filtering, repair or ranking")
     parser.add_argument("--oversample", type=int, default=DEFAULT_OVERSAMPLE, metavar="K",
-                        help=f"sample K x n candidates to deliver n from (default {DEFAULT_OVERSAMPLE})")
+                        help=f"sample K x n candidates to deliver n from, 1..{MAX_OVERSAMPLE} (default {DEFAULT_OVERSAMPLE})")
     parser.add_argument("--no-repair", dest="repair", action="store_false", help="do not try to free colliding grasps")
     parser.add_argument("--no-evaluator", dest="evaluator", action="store_false",
                         help="rank by support even when the checkpoint carries a learned grasp evaluator")
@@ -56,18 +59,17 @@ def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def request_from_args(args: argparse.Namespace, prompt: str = "-") -> DetectRequest:
-    """The detection request the shared options describe."""
-    if args.n < 1:
-        raise LGrasp6DError(f"--n must be >= 1, got {args.n}")
-    if args.oversample < 1:
-        raise LGrasp6DError(f"--oversample must be >= 1, got {args.oversample}")
+    """The detection request the shared options describe, checked against the limits every front end
+    shares (model.defaults) before anything is loaded."""
     negatives = tuple(getattr(args, "negative", None) or ())
-    return DetectRequest(
+    request = DetectRequest(
         prompt=prompt, n=args.n, sampler=args.sampler, steps=args.steps, w=args.w, npg=args.npg,
         guidance=args.guidance, w_neg=args.w_neg, negatives=negatives,
         negative_mode=getattr(args, "negative_mode", None), seed=args.seed, raw=args.raw, oversample=args.oversample,
-        repair=args.repair,
+        repair=args.repair, large_n=args.allow_large_n,
     )
+    request.check_bounds()
+    return request
 
 
 def pipeline_from_args(args: argparse.Namespace) -> Pipeline:

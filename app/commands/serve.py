@@ -10,6 +10,7 @@ from annotate.review_store import open_store
 from app.api.server import read_token
 from app.api.service import DEFAULT_MAX_UPLOAD, ServiceState, create_app
 from model.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
+from model.pipeline import warm_up
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import load_robot
 from app.scene_sources import open_source
@@ -45,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
     state.token = token
     if state.detector is None:
         print(f"warning: no model, detection is off ({state.detector_error})")
+    else:  # the first detection in a process is several times slower: pay for it before the first client
+        print(f"model warmed up in {warm_up(state.detector):.1f} s", flush=True)
     print(f"LGrasp6D API on http://{args.host}:{args.port} (docs at /docs, dashboard at /)", flush=True)
     uvicorn.run(create_app(state), host=args.host, port=args.port, log_level="warning")
     return 0

@@ -24,7 +24,7 @@ from app.scene_sources import DatasetSource, SceneSource, open_source
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from app.viewer.worker import on_worker
-from model.pipeline import Pipeline
+from model.pipeline import Pipeline, warm_up
 from model.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
 from model.detector import Detector
 from model.errors import LGrasp6DError
@@ -167,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if detector is None:
         print(f"lgrasp6d-viewer: warning: no model, browsing only ({why})", file=sys.stderr)
+    else:  # the first detection in a process is several times slower: pay for it before anyone connects
+        print(f"model warmed up in {on_worker(warm_up, detector):.1f} s", flush=True)
     viewer = Viewer(source, detector, host=args.host, port=args.port, detector_error=why, review_store=store,
                     robot=robot, T_base_camera=T_base_camera, labels_root=labels)
     print(f"{len(ids)} scenes ({source.kind}) from {source.root}" + (f"; annotating with {store.path}" if store else "")

@@ -44,3 +44,12 @@ def test_not_a_dataset_exits_2_with_one_line(tmp_path):
     assert proc.stderr.strip().count("\n") == 0 and "not a Grasp-Anything-6D dataset" in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "app.cli", "info", str(tmp_path / "nope")], capture_output=True, text=True)
     assert proc.returncode == 2 and "not a folder" in proc.stderr
+
+
+def test_json_error_on_a_bad_path(tmp_path):
+    """``--json`` callers parse stdout: a bad path gives a JSON object with the error, and exit 2."""
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "info", str(tmp_path / "nope"), "--json"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    body = json.loads(proc.stdout)
+    assert body["dataset"] == str(tmp_path / "nope") and "not a folder" in body["error"]

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from app.cli import main
 from model import default_checkpoint
@@ -51,7 +52,7 @@ def test_bad_input_exits_2_with_one_line(ckpt, tmp_path, capsys, monkeypatch):
     ck = ["--checkpoint", str(ckpt)]
     assert "unknown scene 'nope'" in _error(capsys, [*_sample(*ck)[:4], "nope", *_sample(*ck)[5:]])
     assert "prompt is empty" in _error(capsys, [*_sample(*ck)[:6], " ", *_sample(*ck)[7:]])
-    assert "DDIM steps must be in 1..200" in _error(capsys, [*_sample(*ck), "--steps", "500"])
+    assert "steps must be an integer in 1..200" in _error(capsys, [*_sample(*ck), "--steps", "500"])
     assert "DDPM runs all 200 steps" in _error(capsys, [*_sample(*ck), "--sampler", "ddpm"])
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"garbage")
@@ -101,3 +102,50 @@ def test_same_seed_same_poses_in_two_separate_processes(ckpt, tmp_path):
     assert main([*_sample("--checkpoint", str(ckpt), "--seed", "12", "--out", str(other))]) == 0
     with np.load(other) as c:
         assert not np.allclose(c["poses"], first), "another seed gives other grasps (the comparison is not vacuous)"
+
+
+def test_bounds_are_checked_before_the_model_loads(capsys, monkeypatch):
+    """The API's limits, refused in a fraction of a second: no checkpoint is read for a request out of bounds."""
+    from model.detector import Detector
+
+    def no_load(*args, **kwargs):
+        raise AssertionError("the model was loaded before the arguments were checked")
+
+    monkeypatch.setattr(Detector, "from_checkpoint", no_load)
+    argv = _sample()
+    assert "at most 300 are allowed" in _error(capsys, [*argv[:6], "x" * 10_000, *argv[7:]])
+    assert "1..1024, got 100000; up to 16384 with --allow-large-n" in _error(capsys, [*argv, "--n", "100000"])
+    assert "steps must be an integer in 1..200, got 0" in _error(capsys, [*argv, "--steps", "0"])
+    assert "oversample must be an integer in 1..8" in _error(capsys, [*argv, "--oversample", "50"])
+    assert "w must be a number in 0..10" in _error(capsys, [*argv, "--w", "99"])
+    negatives = [a for i in range(9) for a in ("--negative", f"object {i}")]
+    assert "at most 8 are allowed" in _error(capsys, [*argv, *negatives])
+    assert "1..16384, got 100000" in _error(capsys, [*argv, "--n", "100000", "--allow-large-n"])
+    with pytest.raises(AssertionError, match="model was loaded"):  # in bounds with the explicit option: it goes on
+        main([*argv, "--n", "2000", "--allow-large-n"])
+
+
+@pytest.mark.parametrize("field, inside, outside", [
+    ("n", 1024, 1025), ("steps", 200, 201), ("oversample", 8, 9), ("w", 10.0, 10.5), ("w_neg", 10.0, 11.0),
+    ("seed", 2**31 - 1, 2**31), ("prompt", "x" * 300, "x" * 301),
+    ("negatives", ["y"] * 8, ["y"] * 9),
+])
+def test_the_api_and_the_commands_share_one_set_of_bounds(field, inside, outside):
+    from pydantic import ValidationError
+
+    from app.api.schemas import DetectParams
+    from model.errors import InputError
+    from model.pipeline import DetectRequest
+
+    base = {"prompt": "grasp the mug", "npg": True}
+
+    def request(value):
+        kw = {**base, field: tuple(value) if field == "negatives" else value}
+        return DetectRequest(**kw)
+
+    DetectParams(**{**base, field: inside})
+    request(inside).check_bounds()
+    with pytest.raises(ValidationError):
+        DetectParams(**{**base, field: outside})
+    with pytest.raises(InputError):
+        request(outside).check_bounds()

@@ -127,11 +127,12 @@ def test_a_kept_scene_encoding_gives_the_same_grasps(pipeline, scene):
 
 
 @pytest.mark.parametrize("changes, message", [
-    (dict(oversample=0), "oversample must be an integer >= 1"),
+    (dict(oversample=0), "oversample must be an integer in 1..8"),
     (dict(negatives=("the bowl",), npg=False), "negative prompts need negative guidance"),
     (dict(negative_mode="user", npg=True), "needs at least one negative prompt"),
-    (dict(steps=500), "DDIM steps must be in 1..200"),
+    (dict(steps=500), "steps must be an integer in 1..200"),
+    (dict(prompt="x" * 301), "at most 300 are allowed"),
 ])
 def test_bad_requests_are_one_line_errors(pipeline, scene, changes, message):
     with pytest.raises(InputError, match=message):
-        pipeline.run(scene[0], DetectRequest("Take the blue mug", n=4, **changes))
+        pipeline.run(scene[0], DetectRequest(**{"prompt": "Take the blue mug", "n": 4, **changes}))
