@@ -15,6 +15,7 @@ COMMANDS: dict[str, str] = {
     "cloud-stats": "point-cloud statistics (extent, density, background plane, relief, edges, colour) of folders side by side",
     "synth": "generate synthetic cluttered scenes with analytic grasps",
     "train": "train the LGrasp6D diffusion model on a Grasp-Anything-6D folder",
+    "pretrain-encoder": "train the scene encoder's sa2 level and the segmentation head with the dense segmentation loss (cheap on a CPU)",
     "sample": "detect grasps for a prompt in one scene (checked, repaired, ranked; --raw for the plain samples)",
     "eval": "evaluate a checkpoint: grasp success, CR/EMD (reference and twin-aware), CFR, IT, target and confusion rates, delivered and raw",
     "train-evaluator": "train the learned grasp evaluator on a checkpoint's own samples and store it in the checkpoint",

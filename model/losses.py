@@ -155,7 +155,12 @@ def _segmentation(net: LGrasp6DNet, context: SceneContext, text: torch.Tensor, n
     """Mean class-weighted BCE of the prompt, prompt-free and t~ segmentations ``(B, 3, m)`` against their masks."""
     texts = torch.stack([text, torch.zeros_like(text), negative], 1)  # (B, 3, D)
     logits = net.segment_logits(context, texts)
-    wanted = torch.stack([targets.prompt, targets.any, targets.others], 1).to(logits.dtype)
+    return segmentation_bce(logits, torch.stack([targets.prompt, targets.any, targets.others], 1))
+
+
+def segmentation_bce(logits: torch.Tensor, wanted: torch.Tensor) -> torch.Tensor:
+    """Mean BCE of segmentation logits against boolean masks of the same shape, positives weighted POS_WEIGHT."""
+    wanted = wanted.to(logits.dtype)
     weight = torch.where(wanted > 0, POS_WEIGHT, 1.0)
     return F.binary_cross_entropy_with_logits(logits, wanted, weight=weight)
 

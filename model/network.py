@@ -210,8 +210,14 @@ class LGrasp6DNet(nn.Module):
         """Logits ``(B, R, m)`` that each fine centroid belongs to what ``text`` ``(B, R, D)`` names (``segment`` only)."""
         if not self.segment:
             raise InputError("this network has no segmentation head")
+        return self.fine_logits(context.fine_keys, text)
+
+    def fine_logits(self, fine_keys: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """Logits ``(B, R, m)`` from the centroids' descriptions ``seg_point(fine)`` ``(B, m, D)`` (any subset of them)."""
+        if not self.segment:
+            raise InputError("this network has no segmentation head")
         query = self.seg_text(text)
-        return query @ context.fine_keys.transpose(1, 2) / math.sqrt(self.dim) + self.seg_bias
+        return query @ fine_keys.transpose(1, 2) / math.sqrt(self.dim) + self.seg_bias
 
     def negative_embedding(self, context: SceneContext, text: torch.Tensor) -> torch.Tensor:
         """The learned negative prompt t~ = negative_net(mean(tokens) - t) ``(B, D)`` for ``text`` ``(B, D)``."""

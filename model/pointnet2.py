@@ -299,9 +299,20 @@ class SetAbstractionMSG(nn.Module):
         ``return_index`` adds the centroids' indices ``(B, S)`` into ``xyz`` as a third element.
         """
         B = xyz.shape[0]
-        S = self.npoint
-        centre_idx = farthest_point_sample(xyz, S, generator=generator, start=fps_start)
-        centres = torch.gather(xyz, 1, centre_idx.unsqueeze(-1).expand(B, S, 3))
+        centre_idx = farthest_point_sample(xyz, self.npoint, generator=generator, start=fps_start)
+        centres = torch.gather(xyz, 1, centre_idx.unsqueeze(-1).expand(B, self.npoint, 3))
+        out = self.abstract(xyz, features, centres)
+        if return_index:
+            return centres, out, centre_idx
+        return centres, out
+
+    def abstract(self, xyz: torch.Tensor, features: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+        """The features ``(B, S, C')`` of given centroids ``(B, S, 3)``: group their neighbours, MLP, max.
+
+        A centroid's feature depends only on its own neighbourhood, so any subset of the FPS
+        centroids gets exactly the features the full set would (what cheap encoder training uses).
+        """
+        S = centres.shape[1]
         groups = ball_query(xyz.detach(), centres.detach(), self.radii, self.nsamples)
         C = self.in_channels
         outputs = []
@@ -319,9 +330,7 @@ class SetAbstractionMSG(nn.Module):
                 for s in range(0, S, step)
             ]
             outputs.append(chunks[0] if len(chunks) == 1 else torch.cat(chunks, 1))
-        if return_index:
-            return centres, torch.cat(outputs, -1), centre_idx
-        return centres, torch.cat(outputs, -1)
+        return torch.cat(outputs, -1)
 
 
 class PointNet2Encoder(nn.Module):

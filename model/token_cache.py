@@ -23,9 +23,12 @@ from model.atomic import write_atomic
 Encoded = tuple[torch.Tensor, "torch.Tensor | None"]
 
 
-def encoder_key(encoder: torch.nn.Module, *, local: bool, views: int, seed: int, fine: bool = False) -> str:
-    """A 16-hex-digit key of the encoder's state and the encoding settings (``fine``: with the sa2 centroids)."""
-    digest = hashlib.sha256((f"local={local};views={views};seed={seed}" + (";fine" if fine else "")).encode())
+def encoder_key(encoder: torch.nn.Module, *, local: bool, views: int, seed: int, fine: bool = False,
+                what: str = "") -> str:
+    """A 16-hex-digit key of the encoder's state and the encoding settings (``fine``: with the sa2 centroids;
+    ``what`` names another kind of cached output, such as one level's)."""
+    digest = hashlib.sha256((f"local={local};views={views};seed={seed}" + (";fine" if fine else "")
+                             + (f";{what}" if what else "")).encode())
     for name, tensor in sorted(encoder.state_dict().items()):
         digest.update(name.encode())
         digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
