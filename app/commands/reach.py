@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import numpy as np
@@ -41,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
     poses = _poses(args.grasps)
     T = load_base_pose(args.base_pose) if args.base_pose else DEFAULT_T_BASE_CAMERA
     robot = load_robot(args.robot_urdf, args.tool_frame, args.tool_offset)
+    if robot.notice:
+        print(f"lgrasp6d reach: note: {robot.notice}", file=sys.stderr)
     points = None
     if args.scene_points:
         with open(args.scene_points, "rb") as fh:

@@ -6,6 +6,11 @@ loaded from the ``{"T_base_camera": 4x4}`` JSON. With *Reachability* on, every f
 checked with pink (:mod:`app.ik.reachability`) in a worker thread and recoloured (cyan reachable,
 dark grey not); clicking a gripper shows the arm in its solved configuration, animated from the
 pre-grasp to the grasp, with joint values and margins to the limits.
+
+The arm is drawn with ``viser.extras.ViserUrdf`` from the URDF's own geometry; when mesh files are
+missing (:attr:`app.ik.robot.Robot.notice`) or ViserUrdf fails on the file, it is drawn from
+simple shapes instead (:class:`ShapeArm`: cylinders between joint origins, spheres at the joints)
+and the panel says why.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -22,18 +28,73 @@ from app.ik.reachability import Reach, reachability
 from app.ik.robot import Robot
 from app.viewer.result import Result
 from app.viewer.session import ViewerSession
-from model.errors import LGrasp6DError
+from model.errors import LGrasp6DError, first_line
 
 REACHABLE = (0, 200, 255)
 UNREACHABLE = (70, 70, 70)
 BASE_NODE = "/world/robot"
 ANIMATION_S = 1.0
 ANIMATION_FRAMES = 20
+SHAPE_COLOUR = (255, 115, 13)  # the iiwa's orange
+JOINT_COLOUR = (140, 140, 140)
 
 
 def _wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
     x, y, z, w = Rotation.from_matrix(R).as_quat()
     return (float(w), float(x), float(y), float(z))
+
+
+def _z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
+    """The rotation (wxyz) taking +z to ``direction`` (identity for a zero vector)."""
+    d = np.asarray(direction, float)
+    n = np.linalg.norm(d)
+    if n < 1e-12:
+        return (1.0, 0.0, 0.0, 0.0)
+    d = d / n
+    if d[2] < -1 + 1e-9:
+        return (0.0, 1.0, 0.0, 0.0)  # half a turn about x
+    w = np.array([1.0 + d[2], -d[1], d[0], 0.0])  # (1 + z.d, z x d), normalised below
+    return tuple(map(float, w / np.linalg.norm(w)))
+
+
+class ArmDrawing(Protocol):
+    """What the panel needs of a drawn arm: viser's ViserUrdf and :class:`ShapeArm` both have it."""
+
+    def update_cfg(self, q: np.ndarray) -> None: ...
+
+    def remove(self) -> None: ...
+
+
+class ShapeArm:
+    """The arm from simple shapes under ``root``: a cylinder per bone of :meth:`Robot.bones`, a sphere per joint.
+
+    Used when the URDF's meshes cannot be shown; it has ViserUrdf's ``update_cfg``/``remove`` so
+    the panel animates either the same way.
+    """
+
+    def __init__(self, scene, root: str, robot: Robot, q: np.ndarray) -> None:
+        self.robot = robot
+        self.root = scene.add_frame(root, show_axes=False)
+        bones = robot.bones(q)
+        length = float(np.linalg.norm(bones[:, 1] - bones[:, 0], axis=1).sum())
+        self.radius = float(np.clip(0.03 * length, 0.005, 0.06))
+        self.links = [scene.add_cylinder(f"{root}/link_{i}", radius=self.radius, height=1.0, color=SHAPE_COLOUR,
+                                         cast_shadow=False, receive_shadow=False) for i in range(len(bones))]
+        self.joints = [scene.add_icosphere(f"{root}/joint_{i}", radius=1.25 * self.radius, color=JOINT_COLOUR,
+                                           subdivisions=2, cast_shadow=False, receive_shadow=False) for i in range(len(bones))]
+        self.update_cfg(q)
+
+    def update_cfg(self, q: np.ndarray) -> None:
+        """Move the shapes to configuration ``q`` (RuntimeError once removed, as viser's handles do)."""
+        for bone, link, joint in zip(self.robot.bones(q), self.links, self.joints):
+            a, b = bone
+            link.position = tuple(map(float, (a + b) / 2))
+            link.wxyz = _z_to(b - a)
+            link.height = max(float(np.linalg.norm(b - a)), 1e-4)
+            joint.position = tuple(map(float, b))
+
+    def remove(self) -> None:
+        self.root.remove()  # and every shape under it
 
 
 class ReachPanel:
@@ -47,7 +108,9 @@ class ReachPanel:
         self.answers: list[Reach] | None = None
         self._result_id: int | None = None
         self._lock = threading.Lock()
-        self._urdf = None
+        self._arm: ArmDrawing | None = None
+        self._shapes_only = bool(robot.missing_meshes)  # also set once ViserUrdf has failed on this URDF
+        self._animation: threading.Thread | None = None
         gui = session.gui
         with gui.add_folder("Reachability", expand_by_default=False):
             self.enabled = gui.add_checkbox("Reachability", initial_value=False, hint=f"IK (pink) for {robot.urdf.name}")
@@ -61,6 +124,7 @@ class ReachPanel:
             self.file = gui.add_text("Base pose file", initial_value=base_pose_file or "base_pose.json")
             self.save_button = gui.add_button("Save")
             self.load_button = gui.add_button("Load")
+            self.notice = gui.add_markdown(f"**Note:** {robot.notice}" if robot.notice else "")
             self.summary = gui.add_markdown("")
             self.joints = gui.add_markdown("")
         self.enabled.on_update(lambda _: (self._place_base(), self.refresh()))
@@ -78,27 +142,39 @@ class ReachPanel:
         """Put the gizmo and the arm at inv(T_base_camera) in the camera-frame world.
 
         The arm is drawn only while reachability is on: standing between the default camera and
-        the table, it would hide the scene a user first looks at.
+        the table, it would hide the scene a user first looks at. It is drawn from simple shapes
+        when the URDF's meshes are missing or ViserUrdf cannot load it.
         """
         scene = self.session.scene_api
         T_cam_base = np.linalg.inv(self.T_base_camera)
         visible = bool(self.show_robot.value and self.enabled.value)
-        if self._urdf is not None:  # re-adding the gizmo below replaces the node the arm hangs from
-            self._urdf.remove()
-            self._urdf = None
+        if self._arm is not None:  # re-adding the gizmo below replaces the node the arm hangs from
+            self._arm.remove()
+            self._arm = None
         self.gizmo = scene.add_transform_controls(
             BASE_NODE, scale=0.25, position=tuple(T_cam_base[:3, 3]), wxyz=_wxyz(T_cam_base[:3, :3]), visible=visible
         )
         self.gizmo.on_update(lambda _: self._from_gizmo())
-        if visible:
+        if not visible:
+            return
+        if not self._shapes_only:
             try:
                 from viser.extras import ViserUrdf
 
-                self._urdf = ViserUrdf(self.session.target, self.robot.urdf, root_node_name=f"{BASE_NODE}/arm")
-                self._urdf.update_cfg(self.robot.home)
-            except Exception as exc:  # a user URDF with meshes viser cannot load must not stop the viewer
-                self.summary.content = f"**Arm not drawn:** {type(exc).__name__}: {exc}"
-                self._urdf = None
+                urdf = ViserUrdf(self.session.target, self.robot.urdf, root_node_name=f"{BASE_NODE}/arm")
+                urdf.update_cfg(self.robot.home)
+                self._arm = urdf
+                return
+            except Exception as exc:  # a user URDF viser cannot load must not stop the viewer: draw shapes instead
+                self._remove_partial_urdf()
+                self._shapes_only = True
+                self.notice.content = (f"**Arm drawn from simple shapes:** the URDF viewer could not load "
+                                       f"{self.robot.urdf.name} ({type(exc).__name__}: {first_line(exc)})")
+        self._arm = ShapeArm(scene, f"{BASE_NODE}/arm", self.robot, self.robot.home)
+
+    def _remove_partial_urdf(self) -> None:
+        """Drop whatever a failed ViserUrdf added under the arm's node (removing a node removes its subtree)."""
+        self.session.scene_api.add_frame(f"{BASE_NODE}/arm", show_axes=False).remove()
 
     def _from_gizmo(self) -> None:
         T_cam_base = np.eye(4)
@@ -208,16 +284,17 @@ class ReachPanel:
             + ("" if a.scene_collision is None else (" · arm hits the scene" if a.scene_collision else " · arm clear"))
             + "\n\n" + "\n".join(rows)
         )
-        if self._urdf is not None:
-            threading.Thread(target=self._animate, args=(np.array(a.q_pregrasp), np.array(a.q)), daemon=True).start()
+        if self._arm is not None:
+            self._animation = threading.Thread(target=self._animate, args=(np.array(a.q_pregrasp), np.array(a.q)), daemon=True)
+            self._animation.start()
 
     def _animate(self, q_from: np.ndarray, q_to: np.ndarray) -> None:
-        urdf = self._urdf
+        arm = self._arm
         for k in range(ANIMATION_FRAMES + 1):
-            if self._urdf is not urdf:
+            if self._arm is not arm:
                 return  # the arm was hidden or redrawn meanwhile
             try:
-                urdf.update_cfg(q_from + (q_to - q_from) * k / ANIMATION_FRAMES)
+                arm.update_cfg(q_from + (q_to - q_from) * k / ANIMATION_FRAMES)
             except RuntimeError:  # removed between the check and the update (viser refuses writes to removed nodes)
                 return
             time.sleep(ANIMATION_S / ANIMATION_FRAMES)
