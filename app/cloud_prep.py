@@ -99,7 +99,8 @@ def depth_to_points(
         raise InputError(f"colour {color.shape[:2]} and depth {depth.shape} images differ in size")
     if not (fx > 0 and fy > 0 and depth_scale > 0):
         raise InputError("fx, fy and depth_scale must be positive")
-    z = depth.astype(np.float64) / float(depth_scale)
+    with np.errstate(invalid="ignore"):  # signalling NaNs warn on the cast; they are dropped with the other invalid pixels
+        z = depth.astype(np.float64) / float(depth_scale)
     v, u = np.nonzero(np.isfinite(z) & (z > 0))
     z = z[v, u]
     x = (u - cx) * z / fx

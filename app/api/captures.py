@@ -96,7 +96,8 @@ def depth_capture(
         raw = _npy(depth_bytes, "depth")
         if raw.dtype.kind != "f":
             raise InputError(f"depth: a .npy depth must be float metres, got dtype {raw.dtype}")
-        depth = raw.astype(np.float64)
+        with np.errstate(invalid="ignore"):  # a signalling NaN warns on the cast; NaN pixels are dropped as invalid depth
+            depth = raw.astype(np.float64)
     else:
         raw = _image(depth_bytes, "depth")
         if raw.dtype not in (np.uint16, np.int32, np.uint8) or raw.ndim != 2:

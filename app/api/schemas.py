@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator
 
 from model.defaults import (DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, MAX_GRASPS, MAX_NEGATIVES,
                             MAX_OVERSAMPLE, MAX_PROMPT, MAX_SEED, MAX_STEPS, MAX_W)
@@ -16,7 +16,7 @@ Matrix4 = list[list[float]]
 class DetectParams(BaseModel):
     """What to detect. Send ``scene_id`` (a dataset scene) as JSON, or a capture as multipart with these as ``params``."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # strict: 0 is not false, "5" is not 5, as the schema says
 
     scene_id: str | None = Field(None, description="a scene of the served dataset; omit when uploading a capture")
     prompt: str = Field(..., min_length=1, max_length=MAX_PROMPT, description="what to grasp, e.g. 'grasp the blue mug'")
@@ -97,7 +97,7 @@ class DetectResponse(BaseModel):
 class ReachRequest(BaseModel):
     """Grasp poses to check against the arm, and optionally where the camera sits in its base frame."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # strict: 0 is not false, "5" is not 5, as the schema says
     poses: list[Matrix4] = Field(..., min_length=1, max_length=MAX_GRASPS, description="grasp poses in the camera frame")
     T_base_camera: Matrix4 | None = Field(None, description="camera pose in the robot base frame (default: the served one)")
 
@@ -105,16 +105,39 @@ class ReachRequest(BaseModel):
 class ReviewDecision(BaseModel):
     """A reviewer's accept and reject lists for one object's grasps (by index), with what they last saw."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # strict: 0 is not false, "5" is not 5, as the schema says
     reviewer: str = Field(..., min_length=1, max_length=100)
     accept: list[int] = Field(default_factory=list, max_length=100000)
     reject: list[int] = Field(default_factory=list, max_length=100000)
-    expected: dict[int, int | None] | None = Field(None, description="index -> decision id you last saw; a change since is a 409")
+    expected: dict[Annotated[int, Strict(False)], int | None] | None = Field(  # JSON keys are strings: "0" is index 0
+        None, description="index -> decision id you last saw; a change since is a 409")
 
 
 class ExportRequest(BaseModel):
     """Where to export the reviewed dataset, and whether untouched ``auto_ok`` grasps go too."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # strict: 0 is not false, "5" is not 5, as the schema says
     name: str = Field("reviewed", pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="folder name under the export root")
     include_auto_ok: bool = False
+
+
+class ErrorOut(BaseModel):
+    """The body of every error answer: what went wrong, in words (a 422 from body validation lists the fields)."""
+
+    detail: str | list[dict[str, Any]]
+
+
+ERROR_CAUSES = {
+    400: "the body is not parseable (JSON or multipart)",
+    401: "missing or wrong bearer token (the service was started off loopback with --token-file)",
+    404: "no such scene, object or lifted grasps, or the dataset has no review store",
+    409: "someone decided one of these grasps since `expected` was read",
+    413: "the request body is larger than the upload limit",
+    422: "the request (or a file it names) is invalid; `detail` says what and where",
+    503: "no model loaded, or the model queue is full (retry after `Retry-After` seconds)",
+}
+
+
+def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for the error codes a route can answer, each with its cause and the ErrorOut body."""
+    return {code: {"model": ErrorOut, "description": ERROR_CAUSES[code]} for code in codes}

@@ -11,7 +11,10 @@ constant time). The dashboard (``static/``) is served at ``/``.
 
 from __future__ import annotations
 
+import re
+
 from fastapi import FastAPI, Request
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -34,6 +37,21 @@ async def _busy(_: Request, exc: QueueFull) -> JSONResponse:
     return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": str(exc.retry_after)})
 
 
+async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    """FastAPI's own answer, except that a 405 lists every method the path has in ``Allow``.
+
+    GET and POST of one path are separate routes, and Starlette's 405 names only the first one's.
+    """
+    headers = dict(getattr(exc, "headers", None) or {})
+    if exc.status_code == 405:
+        path = request.url.path
+        methods = {m.upper() for template, item in request.app.openapi()["paths"].items()
+                   if re.fullmatch(re.sub(r"\{[^/]+\}", "[^/]+", template), path) for m in item}
+        if methods:
+            headers["Allow"] = ", ".join(sorted(methods))
+    return JSONResponse({"detail": exc.detail}, status_code=exc.status_code, headers=headers or None)
+
+
 def create_app(state: ServiceState) -> FastAPI:
     """The service for ``state``: every router, the token check, the upload limit, and the dashboard when ``static/`` exists.
 
@@ -49,6 +67,7 @@ def create_app(state: ServiceState) -> FastAPI:
     app.middleware("http")(require_token)
     app.add_exception_handler(InputError, _input_error)
     app.add_exception_handler(QueueFull, _busy)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
     for router in (health.router, scenes.router, detect.router, reach.router, review.router):
         app.include_router(router)
     if dashboard.STATIC.is_dir():

@@ -8,16 +8,14 @@ made in code. Run (atheris is not a project dependency: ``pip install atheris``)
     python tests/fuzz/fuzz_cloud_files.py -runs=20000 [corpus_dir] [libFuzzer flags]
 
 Without a corpus folder (or files to replay) the seeds are written to a temporary one. Importing this module only
-defines :func:`one_input` and :func:`seeds`; atheris is imported and the reader instrumented in
-:func:`main`.
+defines :func:`one_input` and :func:`seeds`; atheris is imported and the reader instrumented by
+:func:`harness.fuzz` when it runs as a script.
 """
 
 from __future__ import annotations
 
 import struct
 import sys
-import tempfile
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -114,37 +112,7 @@ def seeds() -> dict[str, bytes]:
     return out
 
 
-def _instrument() -> None:
-    """Give atheris coverage of every function and method defined in app/cloud_files.py."""
-    import atheris
-
-    for obj in vars(cloud_files).values():
-        if getattr(obj, "__module__", None) != cloud_files.__name__:
-            continue
-        if isinstance(obj, type):
-            for member in vars(obj).values():
-                member = member.fget if isinstance(member, property) else member
-                if hasattr(member, "__code__"):
-                    atheris.instrument_func(member)
-        elif hasattr(obj, "__code__"):
-            atheris.instrument_func(obj)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """libFuzzer's command line; the generated seeds go into a temporary corpus when no folder is given."""
-    import atheris
-
-    argv = list(sys.argv if argv is None else argv)
-    if not [a for a in argv[1:] if not a.startswith("-")]:  # no corpus folder and no input file to replay
-        corpus = Path(tempfile.mkdtemp(prefix="fuzz-cloud-corpus-"))
-        for name, data in seeds().items():
-            (corpus / name).write_bytes(data)
-        argv.append(str(corpus))
-    warnings.simplefilter("error")  # a numpy RuntimeWarning means an unchecked value: a crash
-    _instrument()
-    atheris.Setup(argv, one_input)
-    atheris.Fuzz()
-
-
 if __name__ == "__main__":
-    main()
+    from harness import fuzz
+
+    fuzz(one_input, seeds, (cloud_files,))

@@ -19,7 +19,7 @@ type changed; the XML stays well formed and reaches Pinocchio. Run
 
 Without a corpus folder (or files to replay) the seeds are written to a temporary one. Importing this
 module only defines :func:`one_input`, :func:`mutate` and :func:`seeds`; atheris is imported and
-the reader instrumented in :func:`main`.
+the reader instrumented by :func:`harness.fuzz` when it runs as a script.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ import copy
 import random
 import sys
 import tempfile
-import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -167,38 +166,7 @@ def seeds() -> dict[str, bytes]:
     }
 
 
-def _instrument() -> None:
-    """Give atheris coverage of every function and method defined in app/ik/urdf_check.py and app/ik/robot.py."""
-    import atheris
-
-    for module in (urdf_check, robot_module):
-        for obj in vars(module).values():
-            if getattr(obj, "__module__", None) != module.__name__:
-                continue
-            if isinstance(obj, type):
-                for member in vars(obj).values():
-                    member = member.fget if isinstance(member, property) else member
-                    if hasattr(member, "__code__"):
-                        atheris.instrument_func(member)
-            elif hasattr(obj, "__code__"):
-                atheris.instrument_func(obj)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """libFuzzer's command line; the generated seeds go into a temporary corpus when no folder is given."""
-    import atheris
-
-    argv = list(sys.argv if argv is None else argv)
-    if not [a for a in argv[1:] if not a.startswith("-")]:  # no corpus folder and no input file to replay
-        corpus = Path(tempfile.mkdtemp(prefix="fuzz-urdf-corpus-"))
-        for name, data in seeds().items():
-            (corpus / name).write_bytes(data)
-        argv.append(str(corpus))
-    warnings.simplefilter("error")  # a numpy RuntimeWarning means an unchecked value: a crash
-    _instrument()
-    atheris.Setup(argv, one_input, custom_mutator=mutate)
-    atheris.Fuzz()
-
-
 if __name__ == "__main__":
-    main()
+    from harness import fuzz
+
+    fuzz(one_input, seeds, (urdf_check, robot_module), mutator=mutate)

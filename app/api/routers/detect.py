@@ -11,7 +11,7 @@ from pydantic import ValidationError
 
 from app.api.captures import depth_capture, points_capture
 from app.api.deps import State, scene_or_404
-from app.api.schemas import DetectParams, DetectResponse
+from app.api.schemas import DetectParams, DetectResponse, error_responses
 from app.api.state import ServiceState
 from app.prompt_match import match_prompt
 from model.errors import InputError
@@ -53,7 +53,23 @@ async def _params_and_points(state: ServiceState, request: Request) -> tuple[Det
     return params, scene.points, mask
 
 
-@router.post("/detect", response_model=DetectResponse)
+_BINARY = {"type": "string", "format": "binary"}
+# The body is read by hand (JSON, or multipart with files), so FastAPI cannot document it: this does.
+DETECT_BODY = {"requestBody": {"required": True, "content": {
+    "application/json": {"schema": DetectParams.model_json_schema()},
+    "multipart/form-data": {"schema": {"type": "object", "required": ["params"], "properties": {
+        "params": {"type": "string", "description": "the JSON parameters, without scene_id"},
+        "points": {**_BINARY, "description": ".npy (N, 3) or (N, 6), camera frame, metres"},
+        "depth": {**_BINARY, "description": "16-bit PNG in millimetres, or float .npy in metres"},
+        "intrinsics": {"type": "string", "description": 'JSON {"fx", "fy", "cx", "cy"} in pixels (with depth)'},
+        "rgb": {**_BINARY, "description": "colour image of the depth's size"},
+        "mask": {**_BINARY, "description": "target mask of the depth's size (scoring only)"},
+    }}},
+}}}
+
+
+@router.post("/detect", response_model=DetectResponse, responses=error_responses(400, 401, 404, 413, 422, 503),
+             openapi_extra=DETECT_BODY)
 async def detect(request: Request, state: State) -> DetectResponse:
     """Grasps for a prompt: JSON ``{"scene_id", "prompt", ...}``, or multipart ``params`` (JSON) + ``points`` / ``depth`` + ``intrinsics`` [+ ``rgb``, ``mask``]."""
     if state.detector is None:

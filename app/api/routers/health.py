@@ -7,11 +7,12 @@ from typing import Any
 from fastapi import APIRouter
 
 from app.api.deps import State
+from app.api.schemas import error_responses
 
 router = APIRouter(tags=["status"])
 
 
-@router.get("/healthz")
+@router.get("/healthz", responses=error_responses(401))
 def healthz(state: State) -> dict[str, Any]:
     """Liveness for robots and load balancers: the model (loaded or why not), its device, and the queue's fill."""
     det = state.detector
@@ -25,7 +26,7 @@ def healthz(state: State) -> dict[str, Any]:
     }
 
 
-@router.get("/summary")
+@router.get("/summary", responses=error_responses(401))
 def summary(state: State) -> dict[str, Any]:
     """The dashboard's header: dataset, model, review progress, viewer link."""
     return {

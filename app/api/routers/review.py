@@ -10,13 +10,13 @@ from fastapi import APIRouter, HTTPException
 from annotate.export import export_reviewed
 from annotate.review_store import ACCEPTED, REJECTED, ReviewConflict, ReviewError
 from app.api.deps import State, review_store
-from app.api.schemas import ExportRequest, ReviewDecision
+from app.api.schemas import ExportRequest, ReviewDecision, error_responses
 from model.errors import InputError, LGrasp6DError
 
 router = APIRouter(tags=["review"])
 
 
-@router.get("/scenes/{scene_id}/objects/{obj}/review")
+@router.get("/scenes/{scene_id}/objects/{obj}/review", responses=error_responses(401, 404, 422))
 def review_get(state: State, scene_id: str, obj: int) -> dict[str, Any]:
     """The lifted grasps of one object with their current decision, and the decision ids to send back as ``expected``."""
     rows = review_store(state).grasps(scene_id, obj)
@@ -26,7 +26,7 @@ def review_get(state: State, scene_id: str, obj: int) -> dict[str, Any]:
                         "decision_id": g.decision_id, "width": g.width, "pose": g.pose.tolist()} for g in rows]}
 
 
-@router.post("/scenes/{scene_id}/objects/{obj}/review")
+@router.post("/scenes/{scene_id}/objects/{obj}/review", responses=error_responses(400, 401, 404, 409, 422))
 def review_post(state: State, scene_id: str, obj: int, body: ReviewDecision) -> dict[str, Any]:
     """Accept and reject grasps by index; a 409 when someone decided one of them since ``expected`` was read."""
     store = review_store(state)
@@ -45,14 +45,14 @@ def review_post(state: State, scene_id: str, obj: int, body: ReviewDecision) -> 
     return {"decisions": ids, "progress": store.progress(scene_id)}
 
 
-@router.get("/review/progress")
+@router.get("/review/progress", responses=error_responses(401, 404))
 def review_progress(state: State) -> dict[str, Any]:
     """Review progress over the whole dataset and per scene."""
     store = review_store(state)
     return {"overall": store.progress(), "scenes": [{"id": s, **store.progress(s)} for s in store.scenes()]}
 
 
-@router.post("/export")
+@router.post("/export", responses=error_responses(400, 401, 404, 422))
 def export(state: State, body: ExportRequest) -> dict[str, Any]:
     """Write the accepted grasps as a Grasp-Anything-6D folder under the export root (default ``DATASET/exports``); accepted ones that cannot be written come back as ``not_exported``."""
     store = review_store(state)

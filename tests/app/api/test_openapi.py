@@ -65,9 +65,29 @@ def _parameters(have: list[dict], want: list[dict], where: tuple[str, ...]) -> l
     return added + missing(have_by, want_by, where)
 
 
+def truthful_errors(before: dict) -> dict:
+    """``before`` with its one correction applied: 422 bodies are ErrorOut, not FastAPI's HTTPValidationError.
+
+    The old document said every 422 was a list of field errors, but the service has always also
+    answered 422s with a string ``detail`` (a capture it cannot read, a decision on a grasp that
+    does not exist); schemathesis caught the mismatch (issue 20). ErrorOut's ``detail`` is a string
+    or that list, so every body that matched the old schema matches it, and the clients we ship
+    (the dashboard, examples/robot_client.py) already handled both. The old error components go.
+    """
+    doc = json.loads(json.dumps(before))
+    for methods in doc["paths"].values():
+        for operation in methods.values():
+            body = operation.get("responses", {}).get("422", {}).get("content", {}).get("application/json", {})
+            if body.get("schema", {}).get("$ref") == "#/components/schemas/HTTPValidationError":
+                body["schema"]["$ref"] = "#/components/schemas/ErrorOut"
+    for name in ("HTTPValidationError", "ValidationError"):
+        doc.get("components", {}).get("schemas", {}).pop(name, None)
+    return doc
+
+
 def test_the_openapi_document_only_grows():
     now = create_app(ServiceState(source=open_source(REPO / "scenes"), detector=None)).openapi()
-    problems = missing(now, json.loads(BEFORE.read_text()))
+    problems = missing(now, truthful_errors(json.loads(BEFORE.read_text())))
     assert not problems, "the API changed for its clients:\n" + "\n".join(problems)
 
 

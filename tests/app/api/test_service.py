@@ -199,6 +199,21 @@ def test_reach_endpoint(client):
     assert r.status_code == 200 and r.json()["grasps"][0]["reachable"]
     bad = np.eye(4) * 2
     assert client.post("/reach", json={"poses": [P.tolist()], "T_base_camera": bad.tolist()}).status_code == 422
+    ragged = client.post("/reach", json={"poses": [[], [[]]]})  # schemathesis found this one a 500
+    assert ragged.status_code == 422 and "4x4" in ragged.json()["detail"]
+
+
+def test_a_405_lists_every_method_of_the_path(review_client):
+    """GET and POST of one path are two routes; the Allow header must name both (schemathesis found it naming one)."""
+    c, _ = review_client
+    r = c.request("PUT", "/scenes/x/objects/0/review")
+    assert r.status_code == 405 and set(r.headers["allow"].split(", ")) == {"GET", "POST"}
+
+
+def test_request_bodies_are_strict_about_types(review_client):
+    """0 is not false and "5" is not 5, as the published schema says (schemathesis found 0 accepted as a boolean)."""
+    c, _ = review_client
+    assert c.post("/export", json={"name": "x", "include_auto_ok": 0}).status_code == 422
 
 
 @pytest.fixture(scope="module")

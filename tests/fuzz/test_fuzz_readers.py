@@ -1,0 +1,66 @@
+"""The atheris harnesses of the depth-frame and dataset readers: their seeds read, and bounded runs find no crash."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE))
+
+import fuzz_dataset_files  # noqa: E402
+import fuzz_depth_capture  # noqa: E402
+
+RUNS = 2000
+
+
+def test_the_depth_seeds_make_clouds_and_cut_seeds_fail_cleanly():
+    from app.api.captures import depth_capture
+
+    for name, data in fuzz_depth_capture.seeds().items():
+        depth, intrinsics, rgb, mask, is_npy = fuzz_depth_capture.unframe(data)
+        points, target = depth_capture(depth, "d.npy" if is_npy else "d.png", intrinsics, rgb or None, mask or None)
+        assert points.shape == (8192, 6), name
+        assert (target is not None) == bool(mask), name
+        for cut in (len(data) // 2, len(data) - 3):
+            fuzz_depth_capture.one_input(data[:cut])
+
+
+def test_the_dataset_seeds_validate_and_cut_seeds_fail_cleanly():
+    for name, data in fuzz_dataset_files.seeds().items():
+        fuzz_dataset_files.read(data[0], data[1:])  # valid: no error
+        for cut in (len(data) // 2, len(data) - 2):
+            fuzz_dataset_files.one_input(data[:cut])
+
+
+@pytest.mark.parametrize("harness", [fuzz_depth_capture, fuzz_dataset_files], ids=lambda m: m.__name__)
+def test_a_bounded_atheris_run_finds_no_crash(harness, tmp_path):
+    pytest.importorskip("atheris", reason="atheris is not installed (pip install atheris); the coverage-guided run is skipped")
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    for name, data in harness.seeds().items():
+        (corpus / name).write_bytes(data)
+    run = subprocess.run([sys.executable, harness.__file__, f"-runs={RUNS}", "-seed=1", "-max_total_time=120", str(corpus)],
+                         check=False, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert f"Done {RUNS} runs" in run.stderr, run.stderr[-3000:]
+    assert not list(tmp_path.glob("crash-*"))
+
+
+def test_a_signalling_nan_depth_pixel_is_dropped_without_a_warning():
+    """The crash the depth harness found: float32 sNaN pixels warned on the cast to float64."""
+    import json
+    import warnings
+
+    import numpy as np
+
+    from app.api.captures import depth_capture
+    from model.npy import dumps_npy
+
+    depth = np.full((48, 64), 0.8, np.float32)
+    depth.view(np.uint32)[5, 7] = 0x7F800001  # a signalling NaN
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        points, _ = depth_capture(dumps_npy(depth), "d.npy", json.dumps(fuzz_depth_capture.INTRINSICS))
+    assert np.isfinite(points).all()
