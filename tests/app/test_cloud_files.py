@@ -297,3 +297,20 @@ def test_a_truncated_ply_in_a_cloud_folder_is_a_dataset_error(tmp_path):
         CloudFolderSource(tmp_path).load("cloud")
     with pytest.raises(DatasetError, match=r"cloud.ply: truncated"):
         CloudFolderSource(tmp_path).file_points("cloud")
+
+
+def test_the_api_answers_a_truncated_cloud_with_a_422_naming_the_file(tmp_path):
+    """What the issue saw: a cut .ply served as a normal scene, with HTTP 200 and grasps. Now a 422, before any model runs."""
+    from fastapi.testclient import TestClient
+
+    from app.api.service import ServiceState, create_app
+    from app.scene_sources import open_source
+
+    pts = np.random.default_rng(0).uniform(-0.3, 0.3, (2000, 3)) + [0, 0, 0.8]
+    good, cut = _ply(pts), _ply(pts)[:-3000]
+    (tmp_path / "good.ply").write_bytes(good)
+    (tmp_path / "cut.ply").write_bytes(cut)
+    client = TestClient(create_app(ServiceState(source=open_source(tmp_path), detector=None)))
+    assert client.get("/scenes/good").status_code == 200
+    r = client.get("/scenes/cut")
+    assert r.status_code == 422 and "cut.ply" in r.json()["detail"] and "truncated" in r.json()["detail"]
