@@ -7,7 +7,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from app import cloud_files
+from app import cloud_files, pcd_files
 from app.cloud_files import read_cloud_bytes, read_cloud_file
 from app.scene_sources import CloudFolderSource
 from model.errors import DatasetError
@@ -110,9 +110,9 @@ def test_compressed_pcd_with_long_repeats_and_the_lzf_decoder(tmp_path):
     np.testing.assert_allclose(cloud[:, 3:] / 255.0, rgb, atol=1e-12)
     # a literal run, then a 7-byte back reference 3 bytes back (it overlaps what it writes), then a long one
     stream = bytes([2]) + b"abc" + bytes([5 << 5, 2]) + bytes([7 << 5, 3, 0])
-    assert cloud_files._lzf_decompress(stream, 22, "s.pcd") == b"abcabcabca" + b"a" * 12
+    assert pcd_files._lzf_decompress(stream, 22, "s.pcd") == b"abcabcabca" + b"a" * 12
     with pytest.raises(DatasetError, match="unpacks to 22 bytes, 23 declared"):
-        cloud_files._lzf_decompress(stream, 23, "s.pcd")
+        pcd_files._lzf_decompress(stream, 23, "s.pcd")
 
 
 def test_a_mesh_ply_skips_its_faces(tmp_path):

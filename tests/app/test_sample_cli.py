@@ -78,7 +78,7 @@ def test_eval_json(ckpt, capsys):
     assert out["pairs"] == 2 and out["pairs_per_metric"]["cr"] == 2
     assert {"cr", "emd", "cfr", "it_s", "target_rate", "confusion_rate"} <= set(out)
     assert main(argv[:-1]) == 0 and "coverage rate (CR)" in capsys.readouterr().out
-    assert "DDIM steps" in _error(capsys, [*argv, "--steps", "0"])
+    assert "steps must be an integer in 1..200" in _error(capsys, [*argv, "--steps", "0"])
 
 
 def test_same_seed_same_poses_in_two_separate_processes(ckpt, tmp_path):

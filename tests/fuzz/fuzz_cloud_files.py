@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from app import cloud_files
+from app import cloud_checks, cloud_files, pcd_files
 from app.cloud_files import read_cloud_bytes
 from model.errors import DatasetError
 
@@ -115,4 +115,4 @@ def seeds() -> dict[str, bytes]:
 if __name__ == "__main__":
     from harness import fuzz
 
-    fuzz(one_input, seeds, (cloud_files,))
+    fuzz(one_input, seeds, (cloud_files, cloud_checks, pcd_files))
