@@ -82,6 +82,10 @@ def prepare(cloud: np.ndarray, workspace: Workspace | None = None, n: int = MODE
     return resample(points, n, seed)
 
 
+MAX_DEPTH = 100.0  # metres: a larger depth pixel is invalid, like a zero or NaN one
+MIN_FOCAL, MAX_FOCAL = 1.0, 1e6  # pixels: what a real pinhole camera has
+
+
 def depth_to_points(
     color: np.ndarray | None, depth: np.ndarray, fx: float, fy: float, cx: float, cy: float, depth_scale: float,
     *, return_pixels: bool = False,
@@ -97,11 +101,11 @@ def depth_to_points(
         raise InputError(f"a depth image must be one channel, got shape {depth.shape}")
     if color is not None and color.shape[:2] != depth.shape:
         raise InputError(f"colour {color.shape[:2]} and depth {depth.shape} images differ in size")
-    if not (fx > 0 and fy > 0 and depth_scale > 0):
-        raise InputError("fx, fy and depth_scale must be positive")
+    if not (MIN_FOCAL <= fx <= MAX_FOCAL and MIN_FOCAL <= fy <= MAX_FOCAL and depth_scale > 0):
+        raise InputError(f"fx and fy must be {MIN_FOCAL:g}..{MAX_FOCAL:g} pixels and depth_scale positive")
     with np.errstate(invalid="ignore"):  # signalling NaNs warn on the cast; they are dropped with the other invalid pixels
         z = depth.astype(np.float64) / float(depth_scale)
-    v, u = np.nonzero(np.isfinite(z) & (z > 0))
+    v, u = np.nonzero(np.isfinite(z) & (z > 0) & (z <= MAX_DEPTH))  # beyond MAX_DEPTH: no sensor's reading
     z = z[v, u]
     x = (u - cx) * z / fx
     y = (v - cy) * z / fy

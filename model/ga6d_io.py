@@ -133,9 +133,14 @@ def validate_grasps(obj: object, label: str) -> Grasps:
             bad = int(np.nonzero(~np.isclose(poses[:, 3], [0, 0, 0, 1], atol=ORTHO_TOL).all(1))[0][0])
             raise DatasetError(label, f"grasp {bad}: last row is not [0, 0, 0, 1]")
         rot = poses[:, :3, :3]
+        # a rotation's entries lie in [-1, 1]: larger ones are refused before the products (which could overflow)
+        too_big = np.abs(rot).max(axis=(1, 2)) > 1 + ORTHO_TOL
+        rot = np.where(too_big[:, None, None], np.eye(3), rot)
         ortho_err = np.abs(rot @ np.swapaxes(rot, 1, 2) - np.eye(3)).max(axis=(1, 2))
-        det = np.linalg.det(rot)
-        bad = np.nonzero((ortho_err > ORTHO_TOL) | (np.abs(det - 1) > ORTHO_TOL))[0]
+        with np.errstate(divide="ignore", invalid="ignore"):  # a singular block's LU divides by zero: not rigid
+            det = np.linalg.det(rot)
+        ortho_err[too_big], det[too_big] = np.inf, np.nan
+        bad = np.nonzero(too_big | (ortho_err > ORTHO_TOL) | ~(np.abs(det - 1) <= ORTHO_TOL))[0]
         if bad.size:
             i = int(bad[0])
             raise DatasetError(label, f"grasp {i}: rotation is not rigid (det {det[i]:.6f}, orthonormality error {ortho_err[i]:.2e})")

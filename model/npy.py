@@ -32,6 +32,8 @@ def loads_npy(data: bytes, source: str = "<bytes>") -> np.ndarray:
         raise DatasetError(source, f"not a valid .npy file ({first_line(exc)})") from None
     if dtype.hasobject:
         raise DatasetError(source, "refused .npy with object dtype (it would need pickle)")
+    if dtype.itemsize == 0:  # e.g. '|V0' or '<U0': numpy cannot read a buffer of zero-size items (atheris)
+        raise DatasetError(source, f"refused .npy with zero-size items (dtype {dtype.str})")
     count = 1
     for dim in shape:
         count *= int(dim)

@@ -13,7 +13,7 @@ import json
 import numpy as np
 from PIL import Image
 
-from app.cloud_prep import MODEL_POINTS, Workspace, depth_to_points, prepare
+from app.cloud_prep import MAX_FOCAL, MIN_FOCAL, MODEL_POINTS, Workspace, depth_to_points, prepare
 from model.errors import DatasetError, InputError
 from model.npy import loads_npy
 
@@ -77,8 +77,8 @@ def parse_intrinsics(text: str | None) -> dict[str, float]:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
             raise InputError(f"intrinsics: {key!r} must be a number (pixels)")
         out[key] = float(v)
-    if out["fx"] <= 0 or out["fy"] <= 0:
-        raise InputError("intrinsics: fx and fy must be positive")
+    if not all(MIN_FOCAL <= out[k] <= MAX_FOCAL for k in ("fx", "fy")):
+        raise InputError(f"intrinsics: fx and fy must be {MIN_FOCAL:g}..{MAX_FOCAL:g} pixels")
     return out
 
 

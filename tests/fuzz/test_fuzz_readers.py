@@ -64,3 +64,41 @@ def test_a_signalling_nan_depth_pixel_is_dropped_without_a_warning():
         warnings.simplefilter("error")
         points, _ = depth_capture(dumps_npy(depth), "d.npy", json.dumps(fuzz_depth_capture.INTRINSICS))
     assert np.isfinite(points).all()
+
+
+def test_overflowing_depths_focal_lengths_and_rotations_are_refused_without_a_warning():
+    """What the longer runs found: a 1e300 m depth or a 1e-300 px focal length overflowed the
+    back-projection, and a grasp 'rotation' with 1e200 entries overflowed the rigidity check."""
+    import json
+    import warnings
+
+    import numpy as np
+
+    from app.api.captures import depth_capture
+    from model.errors import DatasetError, InputError
+    from model.ga6d_io import validate_grasps
+    from model.npy import dumps_npy
+
+    depth = np.full((48, 64), 0.8)
+    depth[:4] = 1e300  # far beyond any sensor: dropped like a zero pixel
+    k = dict(fuzz_depth_capture.INTRINSICS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        points, _ = depth_capture(dumps_npy(depth), "d.npy", json.dumps(k))
+        assert np.isfinite(points).all() and points[:, 2].max() < 1.0
+        with pytest.raises(InputError, match="fx and fy must be 1..1e"):
+            depth_capture(dumps_npy(depth), "d.npy", json.dumps({**k, "fx": 1e-300}))
+        poses = np.repeat(np.eye(4)[None], 2, 0)
+        poses[1, 0, 0] = 1e200
+        with pytest.raises(DatasetError, match="grasp 1: rotation is not rigid"):
+            validate_grasps((poses, np.full(2, 0.05)), "g")
+
+
+def test_the_fuzzers_earlier_crashes_now_fail_cleanly():
+    """Inputs a long run found (kept in tests/fuzz/regressions/, named HARNESS-what.bin), replayed: each must now be a clean error."""
+    harnesses = {"dataset-files": fuzz_dataset_files, "depth-capture": fuzz_depth_capture}
+    found = sorted((HERE / "regressions").glob("*.bin"))
+    assert found
+    for path in found:
+        harness = next(h for prefix, h in harnesses.items() if path.name.startswith(prefix))
+        harness.one_input(path.read_bytes())
