@@ -3,7 +3,9 @@
 Grasp-Anything-6D stores grasps and prompts as pickles, and a pickle can run any code on load.
 ``loads`` admits only what those files hold (numpy arrays and dtypes, tuples, lists, dicts,
 str, bytes, numbers, bools, None); any other global, e.g. ``os.system`` in a ``__reduce__``
-payload, is refused before it is resolved, so nothing runs. Before loading, every length an opcode
+payload, is refused before it is resolved, so nothing runs. numpy arrays, dtypes and scalars are
+built here from their checked descriptions (shape, type code, bytes); numpy's own ``__setstate__``,
+which crafted states crash, never runs. Before loading, every length an opcode
 claims (a string, bytes, a protocol-4 frame) is checked against the bytes that follow, and every memo
 index against the bytes before it: a corrupt field must be an error, not a multi-gigabyte
 allocation (a few flipped bytes in a prompt file once made the loader take 23 GB). ``dumps`` writes protocol 4 with the
