@@ -136,7 +136,7 @@ def test_detect_from_uploaded_points_and_depth(client):
         ({"points": ("p.npy", _npy(np.ones((100, 4))))}, {}, r"\(N, 3\)"),
         ({"depth": ("d.png", b"")}, {"intrinsics": "{}"}, "depth: empty"),
         ({"depth": ("d.npy", _npy(np.zeros((0, 5), np.float32)))}, {"intrinsics": '{"fx": 1, "fy": 1, "cx": 0, "cy": 0}'}, "H, W"),
-        ({"depth": ("d.png", _png(np.full((40, 40), 700, np.uint16)))}, {"intrinsics": '{"fx": -5, "fy": 1, "cx": 1, "cy": 1}'}, "positive"),
+        ({"depth": ("d.png", _png(np.full((40, 40), 700, np.uint16)))}, {"intrinsics": '{"fx": -5, "fy": 1, "cx": 1, "cy": 1}'}, "fx and fy must be 1..1e"),
         ({"depth": ("d.png", _png(np.full((40, 40), 700, np.uint16)))}, {"intrinsics": '{"fx": 50, "fy": 50, "cx": 900, "cy": 1}'}, "outside"),
         ({"depth": ("d.png", _png(np.full((40, 40), 700, np.uint16)))}, {}, "intrinsics"),
         ({"other": ("x.bin", b"123")}, {}, "needs a 'points'"),
