@@ -6,6 +6,7 @@ one-line error) and ``seeds()`` (small valid inputs made in code), then calls :f
 
 from __future__ import annotations
 
+import subprocess
 import sys
 import tempfile
 import warnings
@@ -48,3 +49,19 @@ def fuzz(one_input: Callable[[bytes], None], seeds: Callable[[], dict[str, bytes
     else:
         atheris.Setup(argv, one_input, custom_mutator=mutator)
     atheris.Fuzz()
+
+
+def bounded_run(harness: ModuleType, tmp_path: Path, runs: int = 2000) -> None:
+    """Run ``harness`` (a module of this folder) as a script on its seeds for ``runs`` inputs; fail on any crash.
+
+    The bounded run CI does for every reader; a longer one is the same script with other libFuzzer flags.
+    """
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    for name, data in harness.seeds().items():
+        (corpus / name).write_bytes(data)
+    run = subprocess.run([sys.executable, harness.__file__, f"-runs={runs}", "-seed=1", "-max_total_time=120", str(corpus)],
+                         check=False, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert f"Done {runs} runs" in run.stderr, run.stderr[-3000:]
+    assert not list(tmp_path.glob("crash-*")), "the run wrote a crash input"

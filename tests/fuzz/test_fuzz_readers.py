@@ -1,6 +1,5 @@
 """The atheris harnesses of the depth-frame and dataset readers: their seeds read, and bounded runs find no crash."""
 
-import subprocess
 import sys
 from pathlib import Path
 
@@ -11,8 +10,8 @@ sys.path.insert(0, str(HERE))
 
 import fuzz_dataset_files  # noqa: E402
 import fuzz_depth_capture  # noqa: E402
+from harness import bounded_run  # noqa: E402
 
-RUNS = 2000
 
 
 def test_the_depth_seeds_make_clouds_and_cut_seeds_fail_cleanly():
@@ -37,15 +36,7 @@ def test_the_dataset_seeds_validate_and_cut_seeds_fail_cleanly():
 @pytest.mark.parametrize("harness", [fuzz_depth_capture, fuzz_dataset_files], ids=lambda m: m.__name__)
 def test_a_bounded_atheris_run_finds_no_crash(harness, tmp_path):
     pytest.importorskip("atheris", reason="atheris is not installed (pip install atheris); the coverage-guided run is skipped")
-    corpus = tmp_path / "corpus"
-    corpus.mkdir()
-    for name, data in harness.seeds().items():
-        (corpus / name).write_bytes(data)
-    run = subprocess.run([sys.executable, harness.__file__, f"-runs={RUNS}", "-seed=1", "-max_total_time=120", str(corpus)],
-                         check=False, cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-3000:]
-    assert f"Done {RUNS} runs" in run.stderr, run.stderr[-3000:]
-    assert not list(tmp_path.glob("crash-*"))
+    bounded_run(harness, tmp_path)
 
 
 def test_a_signalling_nan_depth_pixel_is_dropped_without_a_warning():
