@@ -12,6 +12,10 @@ centre, palm 0.176 m in front of the surface along the viewing ray).
   renormalised) so an edge pixel of the table never drags a centre off the object; when none is
   in the mask, all valid neighbours; when none is valid the grasp is dropped (``no_depth``).
 * Widths above the gripper's 0.2021 m are dropped (``too_wide``).
+* **Dense object surfaces**: every valid pixel of each 2D mask back-projected (at most
+  ``DENSE_POINTS``), kept beside the scene for the doubt score's width check
+  (:mod:`annotate.doubt_features`): the 8192-point cloud is too sparse to tell how wide an object is
+  within a finger's slab.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from model.errors import InputError
 from model.grasp import MAX_WIDTH
 
 N_POINTS = 8192
+DENSE_POINTS = 20000
 REASONS = ("collision", "misses_object", "too_wide", "no_depth")
 
 
@@ -49,6 +54,7 @@ class LiftedScene:
     masks: dict[int, np.ndarray]  # (8192,) uint8
     prompts: list[str]
     objects: dict[int, LiftedObject] = field(default_factory=dict)
+    dense: dict[int, np.ndarray] = field(default_factory=dict)  # (K, 3) every mask pixel back-projected
 
 
 def scene_seed(scene_id: str) -> int:
@@ -77,6 +83,15 @@ def cloud_from_depth(
             raise InputError(f"mask {i} is {m.shape}, the depth map {depth.shape}")
         point_masks[i] = m[r, c].astype(np.uint8)
     return np.concatenate([xyz, rgb], 1), point_masks
+
+
+def dense_surface(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, seed: int, n: int = DENSE_POINTS) -> np.ndarray:
+    """``(K, 3)`` the object's visible surface: each valid pixel of its mask back-projected (a fixed subset above ``n``)."""
+    rows, cols = np.nonzero(mask & np.isfinite(depth) & (depth > 0))
+    if rows.size > n:
+        keep = np.sort(np.random.default_rng(seed).choice(rows.size, n, replace=False))
+        rows, cols = rows[keep], cols[keep]
+    return back_project(cols + 0.5, rows + 0.5, depth[rows, cols], K)
 
 
 def centre_depth(depth: np.ndarray, mask: np.ndarray | None, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -130,4 +145,5 @@ def lift_geometry(
     K = intrinsics(depth.shape[1], depth.shape[0])
     points, masks = cloud_from_depth(image, depth, masks2d, K, scene_seed(scene_id))
     objects = {i: lift_rects(rects[i], depth, masks2d.get(i), K) for i in sorted(rects)}
-    return LiftedScene(scene_id, points, masks, list(prompts), objects)
+    dense = {i: dense_surface(depth, masks2d[i], K, scene_seed(scene_id) + i) for i in sorted(rects) if i in masks2d}
+    return LiftedScene(scene_id, points, masks, list(prompts), objects, dense)

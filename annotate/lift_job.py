@@ -1,7 +1,8 @@
 """``lgrasp6d lift``: a Grasp-Anything 2D folder + depth maps -> a Grasp-Anything-6D folder and a review store.
 
 Per scene: read the 2D files, lift (:mod:`annotate.lift`), filter (:mod:`annotate.grasp_filters`),
-then write the masks, the passing grasps, the prompts, every lifted grasp into the review store,
+then write the masks, the passing grasps, the prompts, every lifted grasp and its doubt
+(:mod:`annotate.scene_doubt`; the model's opinion in the parent process, one model) into the review store,
 and the point cloud *last*: a scene whose ``pc/`` file exists is finished, so a re-run skips it
 (resumable) and a killed run redoes only the scene it was in. Workers lift in parallel; the
 parent process is the only writer. ``shard=(i, n)`` keeps the scenes whose sorted position is
@@ -23,7 +24,9 @@ from tqdm import tqdm
 from annotate.ga2d_io import GA2DDataset
 from annotate.grasp_filters import filter_scene
 from annotate.lift import LiftedScene, lift_geometry
+from annotate.model_opinion import ModelOpinion
 from annotate.review_store import ReviewStore, default_store_path
+from annotate.scene_doubt import score_scene
 from model import ga6d_io
 from model.errors import DatasetError, InputError, LGrasp6DError
 from model.npy import loads_npy
@@ -94,14 +97,15 @@ def _lift_one(src: str, depth_dir: str, scene_id: str) -> LiftedScene:
     return filter_scene(lift_geometry(scene_id, scene.image, depth, scene.masks, scene.rects, prompts))
 
 
-def _write(out: Path, store: ReviewStore, lifted: LiftedScene) -> Counter:
+def _write(out: Path, store: ReviewStore, lifted: LiftedScene, opinion: ModelOpinion | None = None) -> Counter:
     reasons: Counter = Counter()
+    doubts = score_scene(lifted, opinion)
     for i, mask in lifted.masks.items():
         ga6d_io.write_mask(out, lifted.id, i, mask)
     for i, obj in lifted.objects.items():
         ok = obj.passed()
         ga6d_io.write_grasps(out, lifted.id, i, obj.poses[ok], obj.widths[ok])
-        store.put_lifted(lifted.id, i, np.nan_to_num(obj.poses), np.nan_to_num(obj.widths), obj.reasons)
+        store.put_lifted(lifted.id, i, np.nan_to_num(obj.poses), np.nan_to_num(obj.widths), obj.reasons, doubts[i])
         reasons.update("passed" if r is None else r for r in obj.reasons)
     if lifted.prompts:
         ga6d_io.write_prompts(out, lifted.id, lifted.prompts)
@@ -118,8 +122,12 @@ def lift_dataset(
     workers: int = 1,
     shard: tuple[int, int] = (0, 1),
     progress: bool = True,
+    opinion: ModelOpinion | None = None,
 ) -> LiftReport:
-    """Lift every (shard's) scene of ``src`` into ``out``; see the module docstring."""
+    """Lift every (shard's) scene of ``src`` into ``out``; see the module docstring.
+
+    ``opinion``: the detector whose evaluator and samples join the doubt score (None: the cloud's parts only).
+    """
     src, out = Path(src), Path(out)
     dataset = GA2DDataset(src)
     depth = Path(depth_dir) if depth_dir is not None else src / "depth"
@@ -142,11 +150,11 @@ def lift_dataset(
     try:
         if workers == 1:
             results = ((sid, _safe(str(src), str(depth), sid)) for sid in todo)
-            _collect(results, out, store, report, bar)
+            _collect(results, out, store, report, bar, opinion)
         else:
             with ProcessPoolExecutor(workers) as pool:
                 futures = {sid: pool.submit(_safe, str(src), str(depth), sid) for sid in todo}
-                _collect(((sid, f.result()) for sid, f in futures.items()), out, store, report, bar)
+                _collect(((sid, f.result()) for sid, f in futures.items()), out, store, report, bar, opinion)
     finally:
         bar.close()
         store.close()
@@ -161,12 +169,12 @@ def _safe(src: str, depth: str, sid: str) -> LiftedScene | str:
         return str(exc)
 
 
-def _collect(results, out: Path, store: ReviewStore, report: LiftReport, bar) -> None:
+def _collect(results, out: Path, store: ReviewStore, report: LiftReport, bar, opinion: ModelOpinion | None) -> None:
     for sid, result in results:
         if isinstance(result, str):
             report.failed.append((sid, result))
         else:
-            report.reasons.update(_write(out, store, result))
+            report.reasons.update(_write(out, store, result, opinion))
             report.lifted.append(sid)
         bar.update(1)
 

@@ -34,6 +34,20 @@ def _needed_widths(poses: np.ndarray, own: np.ndarray) -> np.ndarray:
     return out
 
 
+def rect_fits(obj: int, row: np.ndarray, renderer: Renderer, own_samples: np.ndarray, tol: float = 0.003) -> bool:
+    """Whether rectangle ``row`` ``[quality, x, y, w, h, theta]`` is one this sampler's rule would draw for ``obj``.
+
+    The centre must hit the object, and the opening lie between the smallest that clears it and
+    that plus 2 cm (within ``tol``); the collision check against the rest of the scene is left out.
+    """
+    depth, hit = renderer.first_hit(np.array([row[1]]), np.array([row[2]]))
+    if hit[0] != obj:
+        return False
+    poses, widths = rect_to_pose(np.asarray(row[1:], float)[None], depth, renderer.geometry.K)
+    need = _needed_widths(poses, own_samples)[0]
+    return bool(np.isfinite(need) and need - tol <= widths[0] <= need + 0.02 + tol)
+
+
 def sample_rect_grasps(
     obj: int,
     renderer: Renderer,

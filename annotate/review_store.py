@@ -5,6 +5,9 @@ Tables:
 * ``grasps``: one row per lifted grasp (scene, object, index) with its pose (16 float64, the exact
   bytes exported later), width, and the machine's status ``auto_ok`` or ``auto_rejected`` with
   its reason (``collision``, ``misses_object``, ``too_wide``, ``no_depth``).
+* ``doubts``: per lifted grasp, the doubt score (P(label wrong), :mod:`annotate.doubt`), its parts
+  and the reasons in words, written in the same transaction as the grasp (a store of schema 1,
+  from before doubts, gains the empty table when opened).
 * ``decisions``: an append-only log of ``accepted`` / ``rejected`` by a reviewer at a time. Undo
   appends nothing: it marks that reviewer's latest live decision ``undone``. A grasp's status is its
   latest live decision, else its machine status.
@@ -17,6 +20,7 @@ when instead of silently overwriting.
 
 from __future__ import annotations
 
+import json
 import os
 import sqlite3
 import threading
@@ -32,7 +36,8 @@ from model.errors import LGrasp6DError
 STORE_NAME = "review.sqlite"
 AUTO_OK, AUTO_REJECTED, ACCEPTED, REJECTED = "auto_ok", "auto_rejected", "accepted", "rejected"
 DECISIONS = (ACCEPTED, REJECTED)
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_SCHEMAS = (1, 2)  # 1: before doubts; upgraded in place by adding the table
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -43,6 +48,13 @@ CREATE TABLE IF NOT EXISTS grasps (
     pose BLOB NOT NULL, width REAL NOT NULL,
     PRIMARY KEY (scene, obj, idx)
 );
+CREATE TABLE IF NOT EXISTS doubts (
+    scene TEXT NOT NULL, obj INTEGER NOT NULL, idx INTEGER NOT NULL,
+    doubt REAL NOT NULL, parts TEXT NOT NULL, reasons TEXT NOT NULL,
+    PRIMARY KEY (scene, obj, idx),
+    FOREIGN KEY (scene, obj, idx) REFERENCES grasps (scene, obj, idx) ON DELETE CASCADE
+);
+CREATE INDEX IF NOT EXISTS doubts_order ON doubts (doubt DESC, scene, obj, idx);
 CREATE TABLE IF NOT EXISTS decisions (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     scene TEXT NOT NULL, obj INTEGER NOT NULL, idx INTEGER NOT NULL,
@@ -79,6 +91,18 @@ class GraspReview:
     decision_id: int | None  # the live decision behind ``status`` (None: the machine's)
     reviewer: str | None
     at: float | None
+    doubt: float | None = None  # P(label wrong); None in a store lifted before doubts
+    reasons: tuple[str, ...] = ()
+    parts: dict[str, float] | None = None
+
+
+@dataclass(frozen=True)
+class Doubt:
+    """One grasp's doubt as lifting records it."""
+
+    doubt: float
+    parts: dict[str, float]
+    reasons: list[str]
 
 
 def default_store_path(dataset: str | os.PathLike) -> Path:
@@ -107,8 +131,11 @@ class ReviewStore:
             con.executescript(_SCHEMA)
             con.execute("INSERT OR IGNORE INTO meta VALUES ('schema', ?)", (str(SCHEMA_VERSION),))
         version = con.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()[0]
+        if int(version) not in READABLE_SCHEMAS:
+            raise ReviewError(f"{self.path} has review-store schema {version}; this version reads {READABLE_SCHEMAS}")
         if int(version) != SCHEMA_VERSION:
-            raise ReviewError(f"{self.path} has review-store schema {version}; this version reads {SCHEMA_VERSION}")
+            with con:
+                con.execute("UPDATE meta SET value = ? WHERE key = 'schema'", (str(SCHEMA_VERSION),))
 
     def _con(self) -> sqlite3.Connection:
         con = getattr(self._local, "con", None)
@@ -130,8 +157,9 @@ class ReviewStore:
             self._local.con = None
 
     # ----------------------------------------------------------------------- machine verdicts
-    def put_lifted(self, scene: str, obj: int, poses: np.ndarray, widths: np.ndarray, reasons: Sequence[str | None]) -> None:
-        """Record (or re-record, on a re-lift) every lifted grasp of one object; decisions are kept."""
+    def put_lifted(self, scene: str, obj: int, poses: np.ndarray, widths: np.ndarray, reasons: Sequence[str | None],
+                   doubts: Sequence[Doubt] | None = None) -> None:
+        """Record (or re-record, on a re-lift) every lifted grasp of one object and its doubts; decisions are kept."""
         rows = []
         for k, (pose, width, reason) in enumerate(zip(np.asarray(poses, np.float64), widths, reasons)):
             auto = AUTO_OK if reason is None else AUTO_REJECTED
@@ -145,21 +173,29 @@ class ReviewStore:
                 "auto = excluded.auto, reason = excluded.reason, pose = excluded.pose, width = excluded.width",
                 rows,
             )
+            con.execute("DELETE FROM doubts WHERE scene = ? AND obj = ?", (scene, int(obj)))
+            if doubts is not None:
+                con.executemany("INSERT INTO doubts VALUES (?, ?, ?, ?, ?, ?)", [
+                    (scene, int(obj), k, float(d.doubt), json.dumps(d.parts, sort_keys=True), json.dumps(list(d.reasons)))
+                    for k, d in enumerate(doubts)])
 
     # ------------------------------------------------------------------------------- reading
     _SELECT = """
-        SELECT g.scene, g.obj, g.idx, g.auto, g.reason, g.pose, g.width, d.status, d.id, d.reviewer, d.at
-        FROM grasps g LEFT JOIN decisions d ON d.id = (
+        SELECT g.scene, g.obj, g.idx, g.auto, g.reason, g.pose, g.width, d.status, d.id, d.reviewer, d.at,
+               q.doubt, q.reasons, q.parts
+        FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene AND q.obj = g.obj AND q.idx = g.idx
+        LEFT JOIN decisions d ON d.id = (
             SELECT id FROM decisions WHERE scene = g.scene AND obj = g.obj AND idx = g.idx AND undone = 0
             ORDER BY id DESC LIMIT 1)
     """
 
     @staticmethod
     def _row(r: tuple) -> GraspReview:
-        scene, obj, idx, auto, reason, pose, width, status, did, who, at = r
+        scene, obj, idx, auto, reason, pose, width, status, did, who, at, doubt, why, parts = r
         return GraspReview(
             scene, obj, idx, auto, reason, np.frombuffer(pose, np.float64).reshape(4, 4).copy(), width,
-            status or auto, did, who, at,
+            status or auto, did, who, at, doubt, tuple(json.loads(why)) if why else (),
+            json.loads(parts) if parts else None,
         )
 
     def grasps(self, scene: str | None = None, obj: int | None = None) -> list[GraspReview]:
@@ -180,14 +216,22 @@ class ReviewStore:
             raise ReviewError(f"no lifted grasp {scene} object {obj} index {idx} in {self.path}")
         return self._row(rows[0])
 
+    def objects(self, scene: str) -> list[int]:
+        """The objects of ``scene`` with lifted grasps."""
+        return [r[0] for r in self._con().execute("SELECT DISTINCT obj FROM grasps WHERE scene = ? ORDER BY obj", (scene,))]
+
     def scenes(self) -> list[str]:
         return [r[0] for r in self._con().execute("SELECT DISTINCT scene FROM grasps ORDER BY scene")]
 
     def progress(self, scene: str | None = None) -> dict[str, int]:
         """Counts by current status (and ``total``, ``reviewed``) for one scene or the whole store."""
         counts = {AUTO_OK: 0, AUTO_REJECTED: 0, ACCEPTED: 0, REJECTED: 0}
-        for g in self.grasps(scene):
-            counts[g.status] += 1
+        sql = """
+            SELECT COALESCE((SELECT status FROM decisions WHERE scene = g.scene AND obj = g.obj AND idx = g.idx
+                             AND undone = 0 ORDER BY id DESC LIMIT 1), g.auto), COUNT(*)
+            FROM grasps g""" + (" WHERE g.scene = ?" if scene is not None else "") + " GROUP BY 1"
+        for status, n in self._con().execute(sql, [] if scene is None else [scene]):
+            counts[status] += n
         counts["total"] = sum(counts.values())
         counts["reviewed"] = counts[ACCEPTED] + counts[REJECTED]
         return counts

@@ -5,7 +5,9 @@ Scene ``index`` of a run with ``seed`` draws everything from its own generator, 
 for any number of workers. Per scene: layout -> ray-cast point cloud and masks -> antipodal
 grasps per object -> prompts; objects that allow fewer than ``MIN_OBJECT_GRASPS`` grasps stay
 in the scene as unlabelled clutter (their points remain, they get no prompt). With
-``with_2d`` the 416x416 image, depth, image masks, rectangles and their 6-DoF truth are written too.
+``with_2d`` the 416x416 image, depth, image masks, rectangles and their 6-DoF truth are written too,
+and with ``label_noise`` P > 0 a share P of the rectangles is made wrong on purpose
+(:mod:`annotate.label_noise`, recorded in ``label_noise.json``); the 6-D ``grasp/`` files stay clean.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ from annotate.antipodal import sample_object_grasps
 from annotate.ga6d_style import STYLES, close_up, generated_colours, monocular_depth
 from annotate.grasp_checks import GraspChecker, surface_samples
 from annotate.grasp_filters import filter_scene
+from annotate.label_noise import PlantedError, check_rate, noise_rng, plant, write_truth
 from annotate.lift import lift_geometry
 from annotate.prompts import TEMPLATES, noun_phrases
-from annotate.rect_grasps import sample_rect_grasps
+from annotate.rect_grasps import rect_fits, sample_rect_grasps
 from annotate.render import Renderer, SceneGeometry
 from annotate.scene_layout import Layout, sample_layout
 from model import ga6d_io
@@ -175,6 +178,7 @@ class SceneStats:
     grasps: list[int]
     rect_grasps: list[int]
     distractor: bool
+    planted: list[PlantedError] = field(default_factory=list)
 
 
 def _limit_threads() -> None:
@@ -190,11 +194,30 @@ def _limit_threads() -> None:
     torch.set_num_threads(1)
 
 
-def _job(args: tuple[str, int, int, bool, str]) -> SceneStats:
-    out, seed, index, with_2d, style = args
+def _label_rule(scene: SynthScene, rng: np.random.Generator):
+    """``fits(i, row)``: whether a rectangle is one the generator would draw for 2D object ``i`` (for planted angle errors)."""
+    geometry = SceneGeometry.from_layout(scene.layout)
+    renderer = Renderer(geometry)
+    samples: dict[int, np.ndarray] = {}
+
+    def fits(i: int, row: np.ndarray) -> bool:
+        obj = scene.labelled[i]
+        if obj not in samples:
+            samples[obj] = surface_samples(geometry.meshes[obj], np.random.default_rng(rng.integers(2**32)))
+        return rect_fits(obj, row, renderer, samples[obj])
+
+    return fits
+
+
+def _job(args: tuple[str, int, int, bool, str, float]) -> SceneStats:
+    out, seed, index, with_2d, style, label_noise = args
     scene = generate_scene(seed, index, with_2d, style=style)
+    planted: list[PlantedError] = []
     if not with_2d:
         scene.image = None  # the ga6d style renders the 2D part anyway; it is written only when asked for
+    elif label_noise > 0:
+        rng = noise_rng(seed, index)
+        scene.rects, planted = plant(scene.id, scene.rects, scene.image_masks, label_noise, rng, _label_rule(scene, rng))
     write_synth_scene(out, scene)
     return SceneStats(
         scene.id,
@@ -202,6 +225,7 @@ def _job(args: tuple[str, int, int, bool, str]) -> SceneStats:
         [len(g.widths) for g in scene.grasps],
         [len(t.widths) for t in scene.truth],
         scene.layout.has_distractor and scene.labelled[:2] == [0, 1],
+        planted,
     )
 
 
@@ -226,6 +250,7 @@ class SynthReport:
             "median grasps per object": float(np.median(g)) if g else 0.0,
             "scenes with a same-category distractor": sum(s.distractor for s in self.scenes),
             "rectangle grasps (2D)": int(sum(sum(s.rect_grasps) for s in self.scenes)),
+            "planted label errors (2D)": sum(len(s.planted) for s in self.scenes),
             "seconds": round(self.seconds, 2),
             "scenes per second": round(len(self.scenes) / self.seconds, 3) if self.seconds else 0.0,
         }
@@ -233,12 +258,12 @@ class SynthReport:
 
 def synthesize(
     out: str | os.PathLike, scenes: int, seed: int, workers: int = 1, with_2d: bool = False, progress: bool = True,
-    first: int = 0, style: str = "tabletop",
+    first: int = 0, style: str = "tabletop", label_noise: float = 0.0,
 ) -> SynthReport:
     """Generate scenes ``first .. first+scenes-1`` of run ``seed`` into ``out`` with ``workers`` processes.
 
     Scene ``i`` depends on ``(seed, i)`` only, so a range written alone has the same bytes as the
-    same scenes of a full run (validation folders are such ranges).
+    same scenes of a full run (validation folders are such ranges). ``label_noise`` needs ``with_2d``.
     """
     if scenes < 1:
         raise LGrasp6DError("--scenes must be at least 1")
@@ -250,9 +275,12 @@ def synthesize(
         raise LGrasp6DError("--workers must be at least 1")
     if style not in STYLES:
         raise InputError(f"--style must be one of {', '.join(STYLES)}, got {style!r}")
+    label_noise = check_rate(label_noise)
+    if label_noise > 0 and not with_2d:
+        raise InputError("--label-noise plants errors in the 2D rectangles: add --grasp-anything-2d")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(str(out), seed, i, with_2d, style) for i in range(first, first + scenes)]
+    jobs = [(str(out), seed, i, with_2d, style, label_noise) for i in range(first, first + scenes)]
     start = time.perf_counter()
     bar = tqdm(total=scenes, desc="synth", unit="scene", disable=not progress, file=sys.stderr)
     stats: list[SceneStats] = []
@@ -278,4 +306,6 @@ def synthesize(
                     bar.update()
     finally:
         bar.close()
+    if label_noise > 0:
+        write_truth(out, label_noise, seed, [e for s in stats for e in s.planted])
     return SynthReport(stats, time.perf_counter() - start, workers)

@@ -88,6 +88,31 @@ def synth_root(tmp_path_factory):
     return out
 
 
+NOISY_SCENES, NOISY_SEED, NOISE = 2, 9, 0.2
+
+
+@pytest.fixture(scope="session")
+def noisy_root(tmp_path_factory):
+    """2 scenes (seed 9) of the 2D layout with 20% planted label errors, by ``lgrasp6d synth --label-noise 0.2``."""
+    from app.cli import main as _cli_main
+
+    out = tmp_path_factory.mktemp("noisy") / "2d"
+    rc = _cli_main(["synth", "--out", str(out), "--scenes", str(NOISY_SCENES), "--seed", str(NOISY_SEED),
+                    "--grasp-anything-2d", "--label-noise", str(NOISE), "--quiet"])
+    assert rc == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def noisy_lifted(noisy_root, tmp_path_factory):
+    """``noisy_root`` lifted into a review store with doubts (the cloud's parts; no model, to stay fast)."""
+    from annotate.lift_job import lift_dataset
+
+    out = tmp_path_factory.mktemp("noisy") / "lifted"
+    lift_dataset(noisy_root, out, progress=False)
+    return out
+
+
 # ----------------------------------------------------------------------------- headless chromium
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

@@ -6,6 +6,9 @@ import argparse
 import sys
 
 from annotate.lift_job import lift_dataset, parse_shard
+from annotate.model_opinion import ModelOpinion
+from model.default_checkpoint import load_detector
+from model.pipeline import Pipeline
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,7 +17,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="Grasp-Anything-6D folder to write (resumable: finished scenes are skipped)")
     parser.add_argument("--store", help="review store (default OUT/review.sqlite)")
     parser.add_argument("--workers", type=int, default=1, help="lifting processes (default 1)")
+    parser.add_argument("--checkpoint", help="detector whose evaluator and samples join each grasp's doubt score "
+                        "(default: the shipped checkpoint, when there is one)")
+    parser.add_argument("--no-model-doubt", action="store_true",
+                        help="doubt scores from the point cloud's margins only (no model is loaded; faster)")
+    parser.add_argument("--device", help="torch device for the model (default: cuda when available, else cpu)")
     parser.add_argument("--shard", default="0/1", help="I/N: lift only scenes I, I+N, I+2N, ... of the sorted list (default 0/1)")
+
+
+def _opinion(args: argparse.Namespace) -> ModelOpinion | None:
+    """The model's opinion for the doubt scores, or None (asked for, or no model to load: then say so)."""
+    if args.no_model_doubt:
+        return None
+    detector, why = load_detector(args.checkpoint, args.device)
+    if detector is None:
+        print(f"lgrasp6d lift: doubt scores without the model's opinion: {why}", file=sys.stderr)
+        return None
+    return ModelOpinion(Pipeline(detector))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -26,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         shard=parse_shard(args.shard),
         progress=sys.stderr.isatty(),
+        opinion=_opinion(args),
     )
     print(report.summary())
     return 1 if report.failed else 0

@@ -1,4 +1,8 @@
-"""``lgrasp6d review``: accept / reject lifted grasps from a script, exactly as the viewer's Annotate mode does."""
+"""``lgrasp6d review``: accept / reject lifted grasps from a script, exactly as the viewer's Annotate mode does.
+
+``--queue`` prints the review queue (:mod:`annotate.review_queue`), most doubtful first: the same
+queue the Annotate panel steps through in doubt order.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import argparse
 import getpass
 import json
 
+from annotate.review_queue import errors_left, review_queue
 from annotate.review_store import ACCEPTED, REJECTED, ReviewError, ReviewStore
 
 
@@ -26,7 +31,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reject", help="grasp indices to reject")
     parser.add_argument("--undo", action="store_true", help="take back your latest decision")
     parser.add_argument("--reviewer", default=None, help="who decides (default: the login name)")
-    parser.add_argument("--json", action="store_true", help="print the object's grasps and statuses as JSON")
+    parser.add_argument("--json", action="store_true", help="print the object's grasps and statuses (or the queue) as JSON")
+    parser.add_argument("--queue", action="store_true",
+                        help="print the grasps waiting for review, most doubtful first (of --scene / --object when given)")
+    parser.add_argument("--limit", type=int, help="with --queue: only the first K entries")
+
+
+def _print_queue(store: ReviewStore, args: argparse.Namespace) -> int:
+    if args.limit is not None and args.limit < 1:
+        raise ReviewError(f"--limit must be at least 1, got {args.limit}")
+    queue = review_queue(store, args.scene, args.object, args.limit)
+    if args.json:
+        print(json.dumps([e.to_json() for e in queue]))
+        return 0
+    grasps = store.grasps(args.scene, args.object)
+    left = errors_left(grasps)
+    print(f"{left.waiting} grasps wait for review; about {left.expected:.1f} wrong labels expected among them")
+    if any(g.doubt is None for g in grasps):
+        print("note: some grasps have no doubt score (lifted before doubts existed; lift them again into a new folder "
+              "to score them); they count as 0.5 each and come last")
+    for e in queue:
+        why = "; ".join(e.reasons) or "-"
+        print(f"{e.doubt:6.3f}  {e.scene}  object {e.obj}  grasp {e.idx} (row {e.row})  {why}")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
         raise ReviewError(f"grasps {sorted(set(accept) & set(reject))} are both accepted and rejected")
     if (accept or reject) and (args.scene is None or args.object is None):
         raise ReviewError("--accept / --reject need --scene and --object")
+    if args.queue and (accept or reject or args.undo):
+        raise ReviewError("--queue only prints the queue; decide with --accept / --reject in a separate call")
+    if args.queue:
+        return _print_queue(store, args)
     if args.undo:
         g = store.undo(reviewer, args.scene)
         print(f"undid {reviewer}'s latest decision: {g.scene} object {g.obj} grasp {g.idx} is now {g.status}")

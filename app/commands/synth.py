@@ -1,4 +1,4 @@
-"""``lgrasp6d synth --out DIR --scenes N --seed S [--first I] [--workers K] [--style tabletop|ga6d] [--grasp-anything-2d]``.
+"""``lgrasp6d synth --out DIR --scenes N --seed S [--first I] [--workers K] [--style tabletop|ga6d] [--grasp-anything-2d [--label-noise P]]``.
 
 Synthetic scenes with grasps: ray-cast tabletops (``tabletop``), or scenes built the way
 Grasp-Anything-6D was, through a monocular depth estimate and our lifting (``ga6d``).
@@ -32,6 +32,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also write the 2D Grasp-Anything layout (image/, depth/, mask/, grasp_label_positive/, prompt/) and truth_6d/",
     )
+    parser.add_argument(
+        "--label-noise", type=float, default=0.0, metavar="P",
+        help="with --grasp-anything-2d: make a share P of the rectangles wrong the ways real labels are (other object, "
+        "off the object, angle, width, near-duplicate), recorded in OUT/label_noise.json (default 0)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
 
@@ -55,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     report = synthesize(
         args.out, args.scenes, args.seed, workers=args.workers, with_2d=args.grasp_anything_2d,
         progress=not args.quiet and sys.stderr.isatty(), first=args.first, style=args.style,
+        label_noise=args.label_noise,
     )
     if not args.quiet:
         summary = report.summary()

@@ -19,7 +19,6 @@ from model.errors import LGrasp6DError
 POINT_SIZE = 0.004
 MAX_LISTED_SCENES = 500
 FIRST_TRIES = 20  # partial datasets: the first scene with a point cloud among these opens at start
-CAMERA_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # x right, z forward -> y, -y (down) -> z
 HIGHLIGHT = np.array([255, 230, 0], dtype=np.float64)
 OBJECT_PALETTE = np.array(
     [[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 48], [145, 30, 180], [70, 240, 240], [240, 50, 230], [210, 245, 60]],
@@ -163,9 +162,7 @@ class ScenePanel:
     def _aim_camera(self, scene: ViewScene) -> None:
         centre = np.median(scene.points[:, :3], 0)
         eye = np.array([0.0, centre[1] - 0.3, 0.0])  # at the sensor, a little above it, looking at the table
-        camera = self.session.camera
-        camera.position = tuple(map(float, CAMERA_TO_WORLD @ eye))
-        camera.look_at = tuple(map(float, CAMERA_TO_WORLD @ centre))
+        self.session.aim_camera(eye, centre)
 
     def _draw_points(self) -> None:
         scene = self.session.scene

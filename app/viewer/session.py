@@ -34,6 +34,7 @@ from model.pipeline import Pipeline
 
 log = logging.getLogger(__name__)
 
+CAMERA_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # x right, z forward -> y, -y (down) -> z
 CAMERA_TO_WORLD_WXYZ = (np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0)  # the dataset's camera frame (y down, z forward) turned z-up
 
 Topic = Literal[
@@ -111,6 +112,12 @@ class ViewerSession:
     def camera(self) -> Any:
         """The tab's camera (the server's initial camera when there is no client)."""
         return self.target.camera if self.is_client else self.target.initial_camera
+
+    def aim_camera(self, eye: np.ndarray, target: np.ndarray) -> None:
+        """Put the tab's camera at ``eye`` looking at ``target``, both in the dataset's camera frame."""
+        camera = self.camera
+        camera.position = tuple(map(float, CAMERA_TO_WORLD @ np.asarray(eye, float)))
+        camera.look_at = tuple(map(float, CAMERA_TO_WORLD @ np.asarray(target, float)))
 
     def notify(self, title: str, body: str, color: str | None = None) -> None:
         """A toast in the browser tab (nothing without a client)."""

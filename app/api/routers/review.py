@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Query
 
 from annotate.export import export_reviewed
+from annotate.review_queue import errors_left, review_queue
 from annotate.review_store import ACCEPTED, REJECTED, ReviewConflict, ReviewError
 from app.api.deps import State, review_store
 from app.api.schemas import ExportRequest, ReviewDecision, error_responses
@@ -23,7 +24,18 @@ def review_get(state: State, scene_id: str, obj: int) -> dict[str, Any]:
     if not rows:
         raise HTTPException(404, f"no lifted grasps for {scene_id} object {obj}")
     return {"grasps": [{"index": g.idx, "status": g.status, "reason": g.reason, "reviewer": g.reviewer, "at": g.at,
-                        "decision_id": g.decision_id, "width": g.width, "pose": g.pose.tolist()} for g in rows]}
+                        "decision_id": g.decision_id, "width": g.width, "pose": g.pose.tolist(),
+                        "doubt": g.doubt, "reasons": list(g.reasons)} for g in rows]}
+
+
+@router.get("/review/queue", responses=error_responses(401, 404, 422))
+def review_queue_get(state: State, scene: str | None = None, limit: int = Query(100, ge=1, le=10000)) -> dict[str, Any]:
+    """The grasps waiting for review, most doubtful first (the viewer's and ``lgrasp6d review --queue``'s order),
+    and the wrong labels expected among all of them."""
+    store = review_store(state)
+    left = errors_left(store.grasps(scene))
+    return {"waiting": left.waiting, "expected_errors": round(left.expected, 3),
+            "queue": [e.to_json() for e in review_queue(store, scene, None, limit)]}
 
 
 @router.post("/scenes/{scene_id}/objects/{obj}/review", responses=error_responses(400, 401, 404, 409, 422))

@@ -240,3 +240,15 @@ def test_review_and_export_endpoints(review_client):
     e = c.post("/export", json={"name": "batch-1"}).json()
     assert e["grasps"] == 2 and Path(e["out"]).is_dir() and (Path(e["out"]) / "review.json").is_file()
     assert c.post("/export", json={"name": "../escape"}).status_code == 422
+
+
+def test_the_review_queue_endpoint_is_the_cli_queue(review_client):
+    from annotate.review_queue import review_queue
+
+    c, out = review_client
+    body = c.get("/review/queue", params={"limit": 5}).json()
+    assert body["queue"] == [e.to_json() for e in review_queue(ReviewStore(out / "review.sqlite"), limit=5)]
+    assert body["waiting"] >= len(body["queue"]) and body["expected_errors"] >= 0
+    sid = body["queue"][0]["scene"]
+    assert all(e["scene"] == sid for e in c.get("/review/queue", params={"scene": sid}).json()["queue"])
+    assert c.get("/review/queue", params={"limit": 0}).status_code == 422

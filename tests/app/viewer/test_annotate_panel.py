@@ -1,11 +1,18 @@
 """The viewer's Annotate mode driven in-process: decisions land in the store at once, conflicts are refused."""
 
+import json
+
+import numpy as np
 import pytest
 import viser
 
+from annotate.doubt_features import grasp_centres
 from annotate.lift_job import lift_dataset
 from annotate.review_store import ReviewStore
+from app.cli import main
 from app.scene_sources import open_source
+from app.viewer.session import CAMERA_TO_WORLD
+from app.viewer.annotate_panel import ALL_SCENES, BY_INDEX, THIS_SCENE
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 
@@ -24,9 +31,10 @@ def server():
     srv.stop()
 
 
-def _session(server, lifted, name):
+def _session(server, lifted, name, order=BY_INDEX):
     s = ViewerTab(ViewerSession(server, open_source(lifted), None), review_store=ReviewStore(lifted / "review.sqlite"))
     s.annotate.reviewer.value = name
+    s.annotate.order.value = order
     return s
 
 
@@ -63,3 +71,41 @@ def test_two_tabs_do_not_overwrite_each_other_silently(server, lifted):
     store = ReviewStore(lifted / "review.sqlite")
     assert store.grasp(target.scene, target.obj, target.idx).status == "rejected"
     assert b.annotate.decide_selected("accepted"), "after the reload bob's decision is recorded"
+
+
+def test_doubt_order_steps_through_the_cli_queue_across_scenes(server, lifted, capsys):
+    s = _session(server, lifted, "cat", order=ALL_SCENES)
+    panel = s.annotate
+    assert main(["review", "--store", str(lifted / "review.sqlite"), "--queue", "--json"]) == 0
+    cli = [(e["scene"], e["object"], e["grasp"]) for e in json.loads(capsys.readouterr().out)]
+    assert panel.queue() == cli, "the panel and `lgrasp6d review --queue` show one queue"
+    doubts = [g.doubt for g in panel.rows]
+    assert doubts == sorted(doubts, reverse=True) and doubts[0] > doubts[-1]
+    first = panel.current
+    assert (first.scene, first.obj, first.idx) == cli[0] and s.session.scene.id == first.scene
+    assert "doubt" in panel.info.content and "wrong labels expected" in panel.progress_md.content
+    camera = s.session.camera
+    look = np.asarray(camera.look_at)
+    assert np.linalg.norm(look - CAMERA_TO_WORLD @ grasp_centres(first.pose[None])[0]) < 1e-6, "the camera frames the grasp"
+    assert panel.decide_selected("rejected")
+    assert panel.current.status == "auto_ok" and (panel.current.scene, panel.current.obj, panel.current.idx) == cli[1]
+    assert panel.queue() == cli[1:]
+    panel.step(-1)
+    assert panel.current.status == "rejected", "previous goes back to what was decided"
+    panel.undo()
+    assert panel.current.status == "auto_ok" and panel.queue() == cli
+
+
+def test_accept_the_rest_only_where_few_errors_are_expected(server, lifted):
+    s = _session(server, lifted, "dan", order=THIS_SCENE)
+    panel = s.annotate
+    g = panel.current
+    store = ReviewStore(lifted / "review.sqlite")
+    waiting = [r for r in store.grasps(g.scene, g.obj) if r.status == "auto_ok"]
+    expected = sum(r.doubt for r in waiting) / len(waiting)
+    n = panel.accept_rest_of_object()
+    after = [r.status for r in store.grasps(g.scene, g.obj)]
+    if expected < 0.01:
+        assert n == len(waiting) and "auto_ok" not in after
+    else:
+        assert n == 0 and "Not accepted" in panel.info.content and after.count("auto_ok") == len(waiting)

@@ -1,0 +1,115 @@
+"""Doubt scores in the review store, and the queue built on them: stored with their parts, kept across a
+SIGKILL mid-review, one deterministic order for the panel and the command line."""
+
+import json
+import signal
+import subprocess
+import sys
+
+import numpy as np
+
+from annotate.doubt import TERMS, load
+from annotate.doubt_features import FEATURES
+from annotate.label_noise import read_truth
+from annotate.queue_measure import index_order, measure_orders, simulate_review
+from annotate.review_queue import errors_left, review_queue
+from annotate.review_store import AUTO_OK, AUTO_REJECTED, ReviewStore
+from app.cli import main
+
+
+def test_every_lifted_grasp_has_a_doubt_with_its_parts_and_reasons(noisy_lifted):
+    grasps = ReviewStore(noisy_lifted / "review.sqlite").grasps()
+    assert grasps and all(g.doubt is not None and 0.0 <= g.doubt <= 1.0 for g in grasps)
+    for g in grasps:
+        if g.status == AUTO_REJECTED:
+            assert g.doubt == 1.0 and g.reason.replace("_", " ") in g.reasons[0]
+        else:
+            assert set(FEATURES) <= set(g.parts) and {"evaluator", "agreement"} <= set(g.parts)
+    top = max((g for g in grasps if g.status == AUTO_OK), key=lambda g: g.doubt)
+    assert top.reasons, "the most doubtful grasp says why"
+    assert set(load().weights) == set(TERMS)
+
+
+def test_doubt_order_finds_planted_errors_earlier_than_the_index_order(noisy_root, noisy_lifted):
+    grasps = ReviewStore(noisy_lifted / "review.sqlite").grasps()
+    planted = read_truth(noisy_root)
+    counts = measure_orders(grasps, planted)["all"]
+    assert counts.planted == len(planted) and counts.filter_rejected + counts.waiting <= counts.planted
+    assert counts.waiting > 5
+    assert counts.found["doubt@0.25"] >= 0.8 * counts.waiting, counts
+    assert counts.found["doubt@0.25"] > counts.found["index@0.25"]
+    sim = simulate_review(grasps, planted)
+    assert sim.decided + sim.accepted_rest + sim.left_waiting == sum(g.status == AUTO_OK for g in grasps)
+
+
+def test_the_queue_is_deterministic_and_the_cli_prints_it(noisy_lifted, capsys):
+    store = ReviewStore(noisy_lifted / "review.sqlite")
+    queue = review_queue(store)
+    assert queue == review_queue(ReviewStore(noisy_lifted / "review.sqlite"))
+    keys = [(-e.doubt, e.scene, e.obj, e.idx) for e in queue]
+    assert keys == sorted(keys), "doubt first, ties by scene, object, index"
+    assert all(store.grasp(e.scene, e.obj, e.idx).status == AUTO_OK for e in queue)
+    assert main(["review", "--store", str(noisy_lifted / "review.sqlite"), "--queue", "--limit", "7", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == [e.to_json() for e in queue[:7]]
+    assert set(printed[0]) == {"scene", "object", "grasp", "row", "doubt", "reasons"}
+    assert main(["review", "--store", str(noisy_lifted / "review.sqlite"), "--queue", "--limit", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "wrong labels expected" in out and queue[0].scene in out
+    left = errors_left(store.grasps())
+    assert left.waiting == len(queue) and abs(left.expected - sum(e.doubt for e in queue)) < 1e-3
+
+
+def test_index_order_is_the_old_panel_order(noisy_lifted):
+    grasps = ReviewStore(noisy_lifted / "review.sqlite").grasps()
+    assert [(g.scene, g.obj, g.idx) for g in index_order(grasps[::-1])] == [(g.scene, g.obj, g.idx) for g in grasps]
+
+
+REVIEWER = r"""
+import sys
+from annotate.review_queue import review_queue
+from annotate.review_store import ReviewStore
+store = ReviewStore(sys.argv[1])
+for k, e in enumerate(review_queue(store)):
+    store.decide(e.scene, e.obj, [e.idx], "rejected" if k % 2 else "accepted", "killed")
+    print(e.scene, e.obj, e.idx, flush=True)  # acknowledged: committed
+"""
+
+
+def test_doubts_and_decisions_survive_a_sigkill_mid_review(noisy_lifted, tmp_path):
+    path = tmp_path / "review.sqlite"
+    path.write_bytes((noisy_lifted / "review.sqlite").read_bytes())
+    before = {(g.scene, g.obj, g.idx): (g.doubt, g.parts, g.reasons) for g in ReviewStore(path).grasps()}
+    proc = subprocess.Popen([sys.executable, "-c", REVIEWER, str(path)], stdout=subprocess.PIPE, text=True)
+    acknowledged = []
+    for line in proc.stdout:
+        scene, obj, idx = line.split()
+        acknowledged.append((scene, int(obj), int(idx)))
+        if len(acknowledged) == 25:
+            proc.send_signal(signal.SIGKILL)
+            break
+    proc.wait()
+    store = ReviewStore(path)
+    after = {(g.scene, g.obj, g.idx): g for g in store.grasps()}
+    assert {k: (g.doubt, g.parts, g.reasons) for k, g in after.items()} == before, "doubts intact"
+    decided = {k for k, g in after.items() if g.reviewer == "killed"}
+    assert set(acknowledged) <= decided
+    assert [(e.scene, e.obj, e.idx) for e in review_queue(store)][:5] == \
+        [k for k in sorted(before, key=lambda k: (-before[k][0], *k)) if k not in decided and after[k].status == AUTO_OK][:5]
+
+
+def test_a_store_from_before_doubts_opens_and_queues_by_index(tmp_path):
+    import sqlite3
+
+    path = tmp_path / "old.sqlite"
+    store = ReviewStore(path, create=True)
+    store.put_lifted("s", 0, np.tile(np.eye(4), (3, 1, 1)), np.full(3, 0.05), [None, "collision", None])
+    store.close()
+    con = sqlite3.connect(path)
+    con.execute("DROP TABLE doubts")
+    con.execute("UPDATE meta SET value = '1' WHERE key = 'schema'")
+    con.commit()
+    con.close()
+    store = ReviewStore(path)
+    assert [e.idx for e in review_queue(store)] == [0, 2]
+    assert all(g.doubt is None for g in store.grasps())
