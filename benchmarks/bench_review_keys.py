@@ -36,11 +36,11 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         t = json.loads(out.read_text())
     base = t["buttons"]
-    print("| way | decisions | decisions / min | key or click -> next grasp, median ms | max ms | speed vs buttons |")
-    print("|---|---|---|---|---|---|")
+    print("| way | decisions | decisions / min | key or click -> next grasp, median ms | p90 ms | max ms | speed vs buttons |")
+    print("|---|---|---|---|---|---|---|")
     for way in ("keys", "buttons"):
         r = t[way]
-        print(f"| {way} | {r['decisions']} | {r['per_minute']:.0f} | {r['median_ms']:.0f} | {r['max_ms']:.0f} | "
+        print(f"| {way} | {r['decisions']} | {r['per_minute']:.0f} | {r['median_ms']:.0f} | {r['p90_ms']:.0f} | {r['max_ms']:.0f} | "
               f"{r['per_minute'] / base['per_minute']:.2f}x |")
     return 0
 

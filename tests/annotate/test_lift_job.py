@@ -35,6 +35,8 @@ def test_lift_writes_a_dataset_and_every_grasp_to_the_store(synth_root, lifted):
             assert len(passed) == len(g.widths)
             assert np.array_equal(np.array([r.pose for r in passed]).reshape(-1, 4, 4), g.poses)
             assert all(r.reason for r in rows if r.status == "auto_rejected")
+            # the command asks the shipped checkpoint's opinion for every passed grasp's doubt
+            assert all(0 <= r.parts["evaluator"] <= 1 and np.isfinite(r.parts["agreement"]) for r in passed)
 
 
 def test_re_running_skips_finished_scenes_and_shards_split_the_work(synth_root, lifted, tmp_path):

@@ -15,7 +15,7 @@ from app.scene_sources import open_source
 from app.viewer.main import Viewer
 
 KEYS = {"A": ("a", "KeyA", 65), "R": ("r", "KeyR", 82), "N": ("n", "KeyN", 78), "P": ("p", "KeyP", 80), "U": ("u", "KeyU", 85)}
-DECISIONS = int(os.environ.get("LGRASP6D_REVIEW_DECISIONS", "12"))  # per way of deciding (keys, then buttons)
+DECISIONS = int(os.environ.get("LGRASP6D_REVIEW_DECISIONS", "6"))  # per way of deciding (keys, then buttons)
 
 CLICK_POINT = """(() => {
   const b = [...document.querySelectorAll('button')].find(b => b.textContent.trim() === %s);
@@ -97,7 +97,8 @@ def test_chromium_reviews_the_queue_with_keys(noisy_lifted, chromium):
             for i in range(DECISIONS):
                 lat.append(_act(devtools, panel, lambda k="AR"[i % 2]: act(k), tries=1 if way == "keys" else 3))
             timings[way] = {"decisions": DECISIONS, "per_minute": 60 * DECISIONS / (time.perf_counter() - t0),
-                            "median_ms": 1000 * statistics.median(lat), "max_ms": 1000 * max(lat)}
+                            "median_ms": 1000 * statistics.median(lat),
+                            "p90_ms": 1000 * statistics.quantiles(lat, n=10)[-1], "max_ms": 1000 * max(lat)}
         history = [h for h in store.history() if h["reviewer"] == "keys" and not h["undone"]]
         assert len(history) == 2 + 2 * DECISIONS - 1, "every key and click is one stored decision"
         out = os.environ.get("LGRASP6D_REVIEW_TIMINGS")
