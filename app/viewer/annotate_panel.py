@@ -39,7 +39,7 @@ FILTERS = ("all", AUTO_OK, AUTO_REJECTED, ACCEPTED, REJECTED)
 ALL_SCENES, THIS_SCENE, BY_INDEX = "doubt, all scenes", "doubt, this scene", "object, by index"
 ORDERS = (ALL_SCENES, THIS_SCENE, BY_INDEX)
 NODE = "/world/annotate/grasps"
-CLOSE_UP = (0.22, 0.12)  # m: the camera beside the gripper's plane and back along its approach
+CLOSE_UP = (0.30, 0.15)  # m: the camera beside the gripper's plane and back along its approach
 KEYS = {"accept": ("A",), "reject": ("R",), "next": ("N", "arrowright"), "previous": ("P", "arrowleft"), "undo": ("U",)}
 
 
@@ -179,13 +179,12 @@ class AnnotatePanel:
         self._draw()
 
     def _visible(self) -> list[int]:
-        """Positions of the rows drawn: the current grasp's object in the open scene (all rows when by index)."""
+        """Positions of the rows drawn: every row when by index; in a doubt order the current grasp alone
+        (a close-up of one gripper, not lost among the object's other labels)."""
         g = self.current
         if self.order.value == BY_INDEX or g is None:
             return list(range(len(self.rows)))
-        if g.scene != self.scene_id:
-            return []
-        return [k for k, r in enumerate(self.rows) if r.scene == g.scene and r.obj == g.obj]
+        return [self.cursor] if g.scene == self.scene_id else []
 
     def _draw(self) -> None:
         if not self.rows:
