@@ -3,8 +3,9 @@
 Per scene: read the 2D files, lift (:mod:`annotate.lift`), filter (:mod:`annotate.grasp_filters`),
 then write the masks, the passing grasps, the prompts, every lifted grasp and its doubt
 (:mod:`annotate.scene_doubt`; the model's opinion in the parent process, one model) into the review store,
-and the point cloud *last*: a scene whose ``pc/`` file exists is finished, so a re-run skips it
-(resumable) and a killed run redoes only the scene it was in. Workers lift in parallel; the
+and the point cloud *last*: a scene whose ``pc/`` file exists and whose grasps have doubt scores
+is finished, so a re-run skips it (resumable), a killed run redoes only the scene it was in, and a
+re-run over a store lifted before doubts existed scores its scenes (decisions are kept). Workers lift in parallel; the
 parent process is the only writer. ``shard=(i, n)`` keeps the scenes whose sorted position is
 ``i`` modulo ``n``, so ``n`` machines split one dataset without talking to each other.
 """
@@ -142,7 +143,7 @@ def lift_dataset(
     out.mkdir(parents=True, exist_ok=True)
     store = ReviewStore(store_path or default_store_path(out), create=True)
     report = LiftReport()
-    done = set(store.scenes())
+    done = set(store.scenes(scored=True))  # a scene lifted before doubts is lifted again to score it
     todo = []
     for sid in ids:
         ((report.skipped if (out / "pc" / f"{sid}.npy").is_file() and sid in done else todo)).append(sid)

@@ -220,8 +220,10 @@ class ReviewStore:
         """The objects of ``scene`` with lifted grasps."""
         return [r[0] for r in self._con().execute("SELECT DISTINCT obj FROM grasps WHERE scene = ? ORDER BY obj", (scene,))]
 
-    def scenes(self) -> list[str]:
-        return [r[0] for r in self._con().execute("SELECT DISTINCT scene FROM grasps ORDER BY scene")]
+    def scenes(self, scored: bool = False) -> list[str]:
+        """Scenes with lifted grasps (``scored``: only those whose grasps have doubt scores)."""
+        table = "doubts" if scored else "grasps"
+        return [r[0] for r in self._con().execute(f"SELECT DISTINCT scene FROM {table} ORDER BY scene")]
 
     def progress(self, scene: str | None = None) -> dict[str, int]:
         """Counts by current status (and ``total``, ``reviewed``) for one scene or the whole store."""

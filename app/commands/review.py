@@ -48,8 +48,8 @@ def _print_queue(store: ReviewStore, args: argparse.Namespace) -> int:
     left = errors_left(grasps)
     print(f"{left.waiting} grasps wait for review; about {left.expected:.1f} wrong labels expected among them")
     if any(g.doubt is None for g in grasps):
-        print("note: some grasps have no doubt score (lifted before doubts existed; lift them again into a new folder "
-              "to score them); they count as 0.5 each and come last")
+        print("note: some grasps have no doubt score (lifted before doubts existed; run the same `lgrasp6d lift` "
+              "again to score them, decisions are kept); they count as 0.5 each and come last")
     for e in queue:
         why = "; ".join(e.reasons) or "-"
         print(f"{e.doubt:6.3f}  {e.scene}  object {e.obj}  grasp {e.idx} (row {e.row})  {why}")

@@ -113,3 +113,25 @@ def test_a_store_from_before_doubts_opens_and_queues_by_index(tmp_path):
     store = ReviewStore(path)
     assert [e.idx for e in review_queue(store)] == [0, 2]
     assert all(g.doubt is None for g in store.grasps())
+
+
+def test_lifting_again_scores_a_store_lifted_before_doubts_and_keeps_its_decisions(noisy_root, noisy_lifted, tmp_path):
+    import shutil
+    import sqlite3
+
+    from annotate.lift_job import lift_dataset
+
+    out = tmp_path / "lifted"
+    shutil.copytree(noisy_lifted, out)
+    con = sqlite3.connect(out / "review.sqlite")
+    con.execute("DELETE FROM doubts")  # as a store from before doubts holds them: not at all
+    con.commit()
+    con.close()
+    store = ReviewStore(out / "review.sqlite")
+    g = next(g for g in store.grasps() if g.status == AUTO_OK)
+    store.decide(g.scene, g.obj, [g.idx], "rejected", "eve")
+    report = lift_dataset(noisy_root, out, progress=False)
+    assert sorted(report.lifted) == store.scenes() and not report.skipped
+    assert all(r.doubt is not None for r in store.grasps())
+    assert store.grasp(g.scene, g.obj, g.idx).status == "rejected", "the decision is kept"
+    assert lift_dataset(noisy_root, out, progress=False).lifted == [], "scored scenes are skipped"
