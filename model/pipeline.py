@@ -26,8 +26,9 @@ from __future__ import annotations
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property, partial
 from typing import Any, Literal
 
 import numpy as np
@@ -190,7 +191,15 @@ class Delivery:
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage and "total"
     evaluator: str | None = None  # which evaluator ranked (None: support)
     guidance: str | None = None  # the form and scales used, e.g. "paper w=0.2" (None without NPG)
-    segment: np.ndarray | None = None  # (N,) probability that each point is the named object (a segmenting checkpoint)
+    segmenter: Callable[[], np.ndarray] | None = field(default=None, repr=False)  # a segmenting checkpoint's head
+
+    @cached_property
+    def segment(self) -> np.ndarray | None:
+        """``(N,)`` probability that each point is the named object (None without a segmenting checkpoint).
+
+        Computed on first use: the viewer and the evaluation read it, the API and the commands do not.
+        """
+        return None if self.segmenter is None else self.segmenter()
 
     @property
     def raw_sample(self) -> Detection:
@@ -386,9 +395,10 @@ class Pipeline:
         timings = {"encode": t_enc - start + raw.encode_s, "sample": raw.sample_s, "check": t_check - t_sample,
                    "repair": t_repair - t_check, "score": t_score - t_repair, "total": t_score - start}
         form = self.detector.form(request.guidance, request.w, request.w_neg).describe() if npg else None
-        segment = self.detector.segment(pts, request.prompt, seed=request.seed, scene=scene) if self.detector.net.segment else None
+        segmenter = (partial(self.detector.segment, pts, request.prompt, seed=request.seed, scene=scene)
+                     if self.detector.net.segment else None)
         return Delivery(request, npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
-                        None if request.raw or evaluator is None else evaluator.name, form, segment)
+                        None if request.raw or evaluator is None else evaluator.name, form, segmenter)
 
 
 

@@ -234,6 +234,7 @@ class ViewerSession:
                         self._publish("progress", p)
 
                 delivery = self.pipeline.run(job.scene.points, s.request(), callback=on_step, every=max(1, total // 10), cancel=job.cancel)
+                _ = delivery.segment  # the results panel shows it: computed here, under the lock, on the compute thread
                 compare = None
                 if s.compare:
                     other = replace(s.request(), npg=not delivery.npg, negatives=(), negative_mode=None)
