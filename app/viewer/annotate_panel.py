@@ -231,7 +231,8 @@ class AnnotatePanel:
         doubt = f" · doubt **{g.doubt:.2f}**" if g.doubt is not None else ""
         reasons = "  \n" + "; ".join(g.reasons) if g.reasons and g.status != AUTO_REJECTED else ""
         where = f"`{g.scene}` object {g.obj} · " if self.order.value != BY_INDEX else ""
-        self.info.content = (
+        done = "**Queue done:** every grasp here is decided.  \n" if self.order.value != BY_INDEX and not self.queue() else ""
+        self.info.content = done + (
             f"{where}**Grasp {g.idx}** ({self.cursor + 1} of {len(self.rows)}) · **{g.status}**{why}{by}{doubt} · "
             f"width {g.width * 1000:.1f} mm{reasons}"
         )

@@ -109,3 +109,16 @@ def test_accept_the_rest_only_where_few_errors_are_expected(server, lifted):
         assert n == len(waiting) and "auto_ok" not in after
     else:
         assert n == 0 and "Not accepted" in panel.info.content and after.count("auto_ok") == len(waiting)
+
+
+def test_the_panel_says_when_the_queue_is_done(server, lifted, tmp_path):
+    copy = tmp_path / "review.sqlite"
+    copy.write_bytes((lifted / "review.sqlite").read_bytes())
+    s = ViewerTab(ViewerSession(server, open_source(lifted), None), review_store=ReviewStore(copy))
+    panel = s.annotate
+    panel.reviewer.value = "fay"
+    panel.order.value = THIS_SCENE
+    while panel.queue():
+        assert panel.decide_selected("accepted")
+    assert "Queue done" in panel.info.content and "0 waiting" in panel.progress_md.content
+    assert ReviewStore(copy).progress(s.session.scene.id)["auto_ok"] == 0
