@@ -37,6 +37,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from annotate.cloud_stats import fit_plane
 from annotate.lift_convention import FOV_DEG
 from model import safe_pickle
 from model.atomic import write_atomic
@@ -102,31 +103,24 @@ class Plane(NamedTuple):
     tol: float
 
 
-def support_plane(points_xyz: np.ndarray, *, fit_tol: float = 0.01, min_fraction: float = 0.2, iters: int = 200,
-                  seed: int = 0) -> Plane | None:
-    """The dominant plane (the table) by RANSAC and least squares, None when under ``min_fraction`` of the points lie on
-    it; camera frame (the sensor, at the origin, on its positive side); thickness max(4 mm, 4 robust σ of the inliers)."""
+def support_plane(points_xyz: np.ndarray, *, fit_tol: float = 0.01, min_fraction: float = 0.2, seed: int = 0) -> Plane | None:
+    """The dominant plane (the table) by :func:`annotate.cloud_stats.fit_plane`, None when under ``min_fraction`` of the
+    points lie on it; camera frame (the sensor, at the origin, on its positive side); thickness max(4 mm, 4 robust σ
+    of the inliers)."""
     xyz = _xyz(points_xyz)
     xyz = xyz[np.isfinite(xyz).all(1)]
     if len(xyz) < 3:
         return None
-    rng = np.random.default_rng(seed)
-    sample = xyz if len(xyz) <= 20000 else xyz[rng.choice(len(xyz), 20000, replace=False)]
-    tri = sample[rng.integers(0, len(sample), (iters, 3))]
-    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(normals, axis=1)
-    normals /= np.maximum(length, 1e-12)[:, None]
-    counts = (np.abs(sample @ normals.T - (normals * tri[:, 0]).sum(1)) < fit_tol).sum(0)
-    counts[length < 1e-12] = -1
-    best = int(np.argmax(counts))
-    if counts[best] < min_fraction * len(sample):
+    try:
+        n, offset = fit_plane(xyz, fit_tol, np.random.default_rng(seed))
+    except InputError:  # all points on a line
         return None
-    inliers = xyz[np.abs((xyz - tri[best, 0]) @ normals[best]) < fit_tol]
-    centre = inliers.mean(0)
-    n = np.linalg.svd(inliers - centre, full_matrices=False)[2][-1]
-    n = n if n @ centre < 0 else -n  # offset -n.c > 0: the origin above the plane
-    r = inliers @ n - n @ centre
-    return Plane(n, -float(n @ centre), max(0.004, 4 * 1.4826 * float(np.median(np.abs(r - np.median(r))))))
+    r = xyz @ n + offset
+    inliers = np.abs(r) < fit_tol
+    if inliers.sum() < min_fraction * len(xyz):
+        return None
+    r = r[inliers]
+    return Plane(n, float(offset), max(0.004, 4 * 1.4826 * float(np.median(np.abs(r - np.median(r))))))
 
 
 def _largest_part(xyz: np.ndarray, idx: np.ndarray, radius: float, feats: np.ndarray | None = None,
