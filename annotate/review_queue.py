@@ -48,9 +48,7 @@ def order(grasps: list[GraspReview]) -> list[GraspReview]:
 def review_queue(store: ReviewStore, scene: str | None = None, obj: int | None = None,
                  limit: int | None = None) -> list[QueueEntry]:
     """The waiting grasps of the store (or one scene, one object), most doubtful first."""
-    rows = order(waiting(store.grasps(scene, obj)))
-    if limit is not None:
-        rows = rows[: max(0, int(limit))]
+    rows = store.waiting(scene, obj, None if limit is None else max(0, int(limit)))  # the same order as :func:`order`
     return [QueueEntry(g.scene, g.obj, g.idx, float(g.doubt if g.doubt is not None else 0.0), g.reasons) for g in rows]
 
 
@@ -68,6 +66,11 @@ class ErrorsLeft:
     @property
     def accept_rest_ok(self) -> bool:
         return self.waiting > 0 and self.share < ACCEPT_REST_BELOW
+
+
+def store_errors_left(store: ReviewStore, scene: str | None = None, obj: int | None = None) -> ErrorsLeft:
+    """:func:`errors_left` of everything waiting in the store (or one scene, one object), counted by SQLite."""
+    return ErrorsLeft(*store.expected_errors(scene, obj))
 
 
 def errors_left(grasps: list[GraspReview]) -> ErrorsLeft:

@@ -210,6 +210,38 @@ class ReviewStore:
         sql = self._SELECT + (" WHERE " + " AND ".join(where) if where else "") + " ORDER BY g.scene, g.obj, g.idx"
         return [self._row(r) for r in self._con().execute(sql, args)]
 
+    @staticmethod
+    def _where(scene: str | None, obj: int | None, extra: list[str]) -> tuple[str, list]:
+        where, args = list(extra), []
+        if scene is not None:
+            where.append("g.scene = ?")
+            args.append(scene)
+        if obj is not None:
+            where.append("g.obj = ?")
+            args.append(int(obj))
+        return (" WHERE " + " AND ".join(where) if where else ""), args
+
+    _UNDECIDED = ("g.auto = 'auto_ok'", "NOT EXISTS (SELECT 1 FROM decisions x WHERE x.scene = g.scene AND x.obj = g.obj "
+                  "AND x.idx = g.idx AND x.undone = 0)")
+
+    def waiting(self, scene: str | None = None, obj: int | None = None, limit: int | None = None) -> list[GraspReview]:
+        """The grasps nobody decided that the filters passed, most doubtful first (no score: last), ties by
+        scene, object, index; at most ``limit`` of them, so a queue over millions of grasps reads only its head."""
+        where, args = self._where(scene, obj, list(self._UNDECIDED))
+        sql = self._SELECT + where + " ORDER BY COALESCE(q.doubt, -1.0) DESC, g.scene, g.obj, g.idx"
+        if limit is not None:
+            sql += " LIMIT ?"
+            args.append(int(limit))
+        return [self._row(r) for r in self._con().execute(sql, args)]
+
+    def expected_errors(self, scene: str | None = None, obj: int | None = None) -> tuple[int, float]:
+        """How many grasps wait (see :meth:`waiting`) and the sum of their doubts (an unscored one counts 0.5)."""
+        where, args = self._where(scene, obj, list(self._UNDECIDED))
+        sql = "SELECT COUNT(*), TOTAL(COALESCE(q.doubt, 0.5)) FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene " \
+              "AND q.obj = g.obj AND q.idx = g.idx" + where
+        n, total = self._con().execute(sql, args).fetchone()
+        return int(n), float(total)
+
     def grasp(self, scene: str, obj: int, idx: int) -> GraspReview:
         rows = self._con().execute(self._SELECT + " WHERE g.scene = ? AND g.obj = ? AND g.idx = ?", (scene, int(obj), int(idx))).fetchall()
         if not rows:

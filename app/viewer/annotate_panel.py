@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from annotate.doubt_features import grasp_centres
-from annotate.review_queue import errors_left, order
+from annotate.review_queue import order, store_errors_left
 from annotate.review_store import ACCEPTED, AUTO_OK, AUTO_REJECTED, REJECTED, GraspReview, ReviewError, ReviewStore
 from app.scene_sources import ViewScene
 from app.viewer.gripper_nodes import GripperNode
@@ -40,6 +40,7 @@ ALL_SCENES, THIS_SCENE, BY_INDEX = "doubt, all scenes", "doubt, this scene", "ob
 ORDERS = (ALL_SCENES, THIS_SCENE, BY_INDEX)
 NODE = "/world/annotate/grasps"
 CLOSE_UP = (0.30, 0.15)  # m: the camera beside the gripper's plane and back along its approach
+QUEUE_WINDOW = 2000  # waiting grasps a doubt order reads at a time (the store may hold millions)
 KEYS = {"accept": ("A",), "reject": ("R",), "next": ("N", "arrowright"), "previous": ("P", "arrowleft"), "undo": ("U",)}
 
 
@@ -133,8 +134,10 @@ class AnnotatePanel:
             return [] if self.scene_id is None or obj is None else self.store.grasps(self.scene_id, obj)
         if mode == THIS_SCENE and self.scene_id is None:
             return []
-        rows = self.store.grasps(self.scene_id if mode == THIS_SCENE else None)
-        return order([g for g in rows if g.status != AUTO_REJECTED])  # the queue, and what was decided in it
+        scope = self.scene_id if mode == THIS_SCENE else None
+        if self.filter.value in ("all", AUTO_OK):  # the head of the queue; decisions made here stay in it (previous, undo)
+            return self.store.waiting(scope, limit=QUEUE_WINDOW)
+        return order([g for g in self.store.grasps(scope) if g.status == self.filter.value])
 
     def reload(self, keep: tuple[str, int, int] | None = None) -> None:
         """Re-read the grasps (everyone's decisions) and redraw; keep grasp ``keep`` (scene, object, index) selected.
@@ -242,14 +245,15 @@ class AnnotatePanel:
             self.progress_md.content = ""
             return
         overall = self.store.progress()
-        left = errors_left(self.rows) if self.order.value != BY_INDEX else None
+        doubt_order = self.order.value != BY_INDEX
+        left = store_errors_left(self.store, self.scene_id if self.order.value == THIS_SCENE else None) if doubt_order else None
         lines = [f"all scenes: {overall['reviewed']} / {overall['total']} reviewed "
                  f"(accepted {overall[ACCEPTED]}, rejected {overall[REJECTED]})"]
         if left is not None:
             lines.append(f"this queue: {left.waiting} waiting, about **{left.expected:.1f}** wrong labels expected among them")
         g = self.current
         if g is not None:
-            obj = errors_left([r for r in self.rows if r.scene == g.scene and r.obj == g.obj]) if left is not None else None
+            obj = store_errors_left(self.store, g.scene, g.obj) if doubt_order else None
             if obj is not None:
                 verdict = "accept the rest: yes" if obj.accept_rest_ok else "keep reviewing"
                 lines.append(f"this object: {obj.waiting} waiting, {100 * obj.share:.1f}% expected wrong ({verdict})")
@@ -307,6 +311,9 @@ class AnnotatePanel:
             return True
         self._refresh([self.cursor])
         if self.order.value != BY_INDEX:
+            if not self.queue() and self.store.waiting(self.scene_id if self.order.value == THIS_SCENE else None, limit=1):
+                self.reload()  # this window of the queue is done: read the next one
+                return True
             self.cursor = self._next_waiting(self.cursor)
         self._show()
         return True
@@ -316,18 +323,19 @@ class AnnotatePanel:
         g = self.current
         if g is None:
             return 0
-        mine = [k for k, r in enumerate(self.rows) if r.scene == g.scene and r.obj == g.obj and r.status == AUTO_OK]
-        left = errors_left([self.rows[k] for k in mine])
+        left = store_errors_left(self.store, g.scene, g.obj)
         if not left.accept_rest_ok:
             self.info.content = (f"**Not accepted:** {100 * left.share:.1f}% of this object's {left.waiting} waiting grasps "
                                  f"are expected wrong (the bar is 1%); keep reviewing.  \n{self.info.content}")
             return 0
-        if not self._decide([self.rows[k] for k in mine], ACCEPTED):
+        rest = self.store.waiting(g.scene, g.obj)
+        if not self._decide(rest, ACCEPTED):
             return 0
-        self._refresh(mine)
+        taken = {(r.scene, r.obj, r.idx) for r in rest}
+        self._refresh([k for k, r in enumerate(self.rows) if (r.scene, r.obj, r.idx) in taken])
         self.cursor = self._next_waiting(self.cursor)
         self._show()
-        return len(mine)
+        return len(rest)
 
     def decide_all(self, machine_status: str, status: str) -> int:
         """Give ``status`` to every grasp of the current object whose current status is ``machine_status``; how many."""

@@ -12,7 +12,7 @@ from annotate.doubt import TERMS, load
 from annotate.doubt_features import FEATURES
 from annotate.label_noise import read_truth
 from annotate.queue_measure import index_order, measure_orders, simulate_review
-from annotate.review_queue import errors_left, review_queue
+from annotate.review_queue import errors_left, review_queue, store_errors_left
 from annotate.review_store import AUTO_OK, AUTO_REJECTED, ReviewStore
 from app.cli import main
 
@@ -58,6 +58,9 @@ def test_the_queue_is_deterministic_and_the_cli_prints_it(noisy_lifted, capsys):
     assert "wrong labels expected" in out and queue[0].scene in out
     left = errors_left(store.grasps())
     assert left.waiting == len(queue) and abs(left.expected - sum(e.doubt for e in queue)) < 1e-3
+    counted = store_errors_left(store)
+    assert counted.waiting == left.waiting and abs(counted.expected - left.expected) < 1e-9, "SQLite counts the same"
+    assert [(e.scene, e.obj, e.idx) for e in review_queue(store, limit=5)] == [(e.scene, e.obj, e.idx) for e in queue[:5]]
 
 
 def test_index_order_is_the_old_panel_order(noisy_lifted):
