@@ -26,11 +26,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from model.gripper import CLOSING_HALF_Y, FINGER_TIP, RADIUS, STEM_TOP, slab_candidates
-from annotate.grasp_checks import SPAN
+from annotate.grasp_checks import RECT_CLEARANCE, SPAN
 
 FEATURES = ("held", "other_share", "table_share", "clearance", "width_ratio", "excess", "antipodal", "duplicate",
             "duplicate_2d")
-LABEL_CLEARANCE = 0.004  # m: the synthetic labels' finger clearance (annotate.rect_grasps.CLEARANCE)
 NEAR = 0.01  # m: points this far beyond a finger's surface count for its clearance
 MAX_CLEARANCE = 0.02  # m: reported when no point is nearer
 NORMAL_NEIGHBOURS = 12
@@ -79,12 +78,12 @@ def needed_widths(surface: np.ndarray, poses: np.ndarray) -> np.ndarray:
     m = len(poses)
     if m == 0 or len(surface) == 0:
         return np.full(m, np.nan)
-    m_idx, _, q = slab_candidates(np.asarray(surface, float), poses, RADIUS + LABEL_CLEARANCE)
+    m_idx, _, q = slab_candidates(np.asarray(surface, float), poses, RADIUS + RECT_CLEARANCE)
     z_in = (q[:, 2] > STEM_TOP - RADIUS) & (q[:, 2] < FINGER_TIP + RADIUS)
     widest = np.zeros(m)
     np.maximum.at(widest, m_idx[z_in], np.abs(q[z_in, 0]))
     has = np.bincount(m_idx[z_in], minlength=m) > 0
-    return np.where(has, (widest + RADIUS + LABEL_CLEARANCE) / SPAN, np.nan)
+    return np.where(has, (widest + RADIUS + RECT_CLEARANCE) / SPAN, np.nan)
 
 
 RECT_CENTRE_SCALE = 2.0  # px of centre offset that count as one unit of rectangle distance

@@ -29,10 +29,6 @@ class ModelOpinion:
         self.pipeline = pipeline
         self.seed = seed
 
-    @property
-    def name(self) -> str:
-        return self.pipeline.evaluator_name or "detector"
-
     def score(self, points: np.ndarray, prompt: str, poses: np.ndarray, widths: np.ndarray) -> dict[str, np.ndarray]:
         """``{"evaluator": (M,) P(success) or NaN without an evaluator, "agreement": (M,) distance}``."""
         m = len(widths)

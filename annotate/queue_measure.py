@@ -13,7 +13,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from annotate.label_noise import KINDS, PlantedError
-from annotate.review_queue import ErrorsLeft, order, waiting
+from annotate.review_queue import errors_left, order, waiting
 from annotate.review_store import AUTO_OK, AUTO_REJECTED, GraspReview
 
 Key = tuple[str, int, int]
@@ -83,7 +83,7 @@ def simulate_review(grasps: list[GraspReview], planted: list[PlantedError], shar
             rest.setdefault((g.scene, g.obj), []).append(g)
     sim = ExportSimulation(len(decided), 0, 0, 0, 0, 0)
     for rows in rest.values():
-        left = ErrorsLeft(len(rows), float(sum(g.doubt or 0.0 for g in rows)))
+        left = errors_left(rows)
         if left.accept_rest_ok:
             sim.accepted_rest += len(rows)
             sim.objects_accepted += 1

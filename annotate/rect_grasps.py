@@ -12,14 +12,13 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from annotate.grasp_checks import SPAN, GraspChecker
+from annotate.grasp_checks import RECT_CLEARANCE, SPAN, GraspChecker
 from annotate.lift_convention import pose_to_rect, rect_to_pose
 from annotate.render import Renderer
 from model.grasp import MAX_WIDTH
 from model.gripper import FINGER_TIP, RADIUS, STEM_TOP
 
 MAX_RECT_GRASPS = 100
-CLEARANCE = 0.004  # m between a finger and the widest object point in its slab
 
 
 def _needed_widths(poses: np.ndarray, own: np.ndarray) -> np.ndarray:
@@ -28,9 +27,9 @@ def _needed_widths(poses: np.ndarray, own: np.ndarray) -> np.ndarray:
     out = np.full(len(poses), np.nan)
     for s in range(0, len(poses), 64):
         q = np.einsum("pj,mji->mpi", own, rot[s : s + 64]) - np.einsum("mj,mji->mi", t[s : s + 64], rot[s : s + 64])[:, None]
-        slab = (np.abs(q[..., 1]) < RADIUS + CLEARANCE) & (q[..., 2] > STEM_TOP - RADIUS) & (q[..., 2] < FINGER_TIP + RADIUS)
+        slab = (np.abs(q[..., 1]) < RADIUS + RECT_CLEARANCE) & (q[..., 2] > STEM_TOP - RADIUS) & (q[..., 2] < FINGER_TIP + RADIUS)
         half = np.where(slab, np.abs(q[..., 0]), 0.0).max(1)
-        out[s : s + 64] = np.where(slab.any(1), (half + RADIUS + CLEARANCE) / SPAN, np.nan)
+        out[s : s + 64] = np.where(slab.any(1), (half + RADIUS + RECT_CLEARANCE) / SPAN, np.nan)
     return out
 
 

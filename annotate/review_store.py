@@ -198,20 +198,9 @@ class ReviewStore:
             json.loads(parts) if parts else None,
         )
 
-    def grasps(self, scene: str | None = None, obj: int | None = None) -> list[GraspReview]:
-        """Grasps with their current status, ordered by scene, object, index."""
-        where, args = [], []
-        if scene is not None:
-            where.append("g.scene = ?")
-            args.append(scene)
-        if obj is not None:
-            where.append("g.obj = ?")
-            args.append(int(obj))
-        sql = self._SELECT + (" WHERE " + " AND ".join(where) if where else "") + " ORDER BY g.scene, g.obj, g.idx"
-        return [self._row(r) for r in self._con().execute(sql, args)]
-
     @staticmethod
     def _where(scene: str | None, obj: int | None, extra: list[str]) -> tuple[str, list]:
+        """A ``WHERE`` clause for ``extra`` conditions and the scene / object asked for, and its arguments."""
         where, args = list(extra), []
         if scene is not None:
             where.append("g.scene = ?")
@@ -220,6 +209,11 @@ class ReviewStore:
             where.append("g.obj = ?")
             args.append(int(obj))
         return (" WHERE " + " AND ".join(where) if where else ""), args
+
+    def grasps(self, scene: str | None = None, obj: int | None = None) -> list[GraspReview]:
+        """Grasps with their current status, ordered by scene, object, index."""
+        where, args = self._where(scene, obj, [])
+        return [self._row(r) for r in self._con().execute(self._SELECT + where + " ORDER BY g.scene, g.obj, g.idx", args)]
 
     _UNDECIDED = ("g.auto = 'auto_ok'", "NOT EXISTS (SELECT 1 FROM decisions x WHERE x.scene = g.scene AND x.obj = g.obj "
                   "AND x.idx = g.idx AND x.undone = 0)")

@@ -10,7 +10,7 @@ import argparse
 import getpass
 import json
 
-from annotate.review_queue import errors_left, review_queue
+from annotate.review_queue import review_queue, store_errors_left
 from annotate.review_store import ACCEPTED, REJECTED, ReviewError, ReviewStore
 
 
@@ -44,10 +44,9 @@ def _print_queue(store: ReviewStore, args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps([e.to_json() for e in queue]))
         return 0
-    grasps = store.grasps(args.scene, args.object)
-    left = errors_left(grasps)
+    left = store_errors_left(store, args.scene, args.object)
     print(f"{left.waiting} grasps wait for review; about {left.expected:.1f} wrong labels expected among them")
-    if any(g.doubt is None for g in grasps):
+    if len(store.scenes(scored=True)) < len(store.scenes()):
         print("note: some grasps have no doubt score (lifted before doubts existed; run the same `lgrasp6d lift` "
               "again to score them, decisions are kept); they count as 0.5 each and come last")
     for e in queue:

@@ -8,7 +8,7 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Query
 
 from annotate.export import export_reviewed
-from annotate.review_queue import errors_left, review_queue
+from annotate.review_queue import review_queue, store_errors_left
 from annotate.review_store import ACCEPTED, REJECTED, ReviewConflict, ReviewError
 from app.api.deps import State, review_store
 from app.api.schemas import ExportRequest, ReviewDecision, error_responses
@@ -33,7 +33,7 @@ def review_queue_get(state: State, scene: str | None = None, limit: int = Query(
     """The grasps waiting for review, most doubtful first (the viewer's and ``lgrasp6d review --queue``'s order),
     and the wrong labels expected among all of them."""
     store = review_store(state)
-    left = errors_left(store.grasps(scene))
+    left = store_errors_left(store, scene)
     return {"waiting": left.waiting, "expected_errors": round(left.expected, 3),
             "queue": [e.to_json() for e in review_queue(store, scene, None, limit)]}
 
