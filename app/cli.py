@@ -7,6 +7,7 @@ import importlib
 import os
 import sys
 
+from app.signals import restore_interrupt
 from model.errors import LGrasp6DError
 
 # name -> one-line help; the module app.commands.<name> provides add_arguments(parser) and run(args) -> int
@@ -48,6 +49,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: exit 0 on success, 2 on a user error (bad path, bad argument, bad file)."""
+    restore_interrupt()  # a command started with `&` from a script still stops on Ctrl+C / kill -INT
     argv = sys.argv[1:] if argv is None else argv
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command if command in COMMANDS else None)

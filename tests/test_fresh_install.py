@@ -5,11 +5,14 @@
   inside ``try: ... except ImportError`` is an optional extra (``open_clip``) and may be missing;
   no product module imports a test-only package (the ``test`` extra: pytest, hypothesis, httpx,
   diffusers).
-* Fresh install (about 2 min): a new venv, ``pip install`` of a copy of the repository (not
-  editable, no test extra), then every module of the installed ``model``, ``annotate`` and ``app``
-  is imported from a folder outside the repository, all failures reported at once. The copy keeps
-  setuptools' in-tree ``build/`` (which can hold stale modules) out of the repository. Skipped, with
-  the reason, when pip cannot reach the package index.
+* Fresh install (about 4 min): a new venv, ``pip install -c constraints.txt`` of a copy of the
+  repository (not editable, no test extra), then every module of the installed ``model``,
+  ``annotate`` and ``app`` is imported from a folder outside the repository, all failures reported
+  at once. Then the test extra, from the same pins, and in that venv the schemathesis test and a
+  headless-Chromium viewer test: the two that broke when a fresh resolution picked pytest 9.2
+  (issue 29), so a new release that breaks the pinned set's neighbours shows here, in CI. The
+  copy keeps setuptools' in-tree ``build/`` (which can hold stale modules) out of the repository.
+  Skipped, with the reason, when pip cannot reach the package index.
 """
 
 from __future__ import annotations
@@ -163,7 +166,7 @@ print("REPORT " + json.dumps(report))
 
 def _source_copy(dest: Path) -> Path:
     """The repository as ``pip install <repo>`` sees it, minus VCS, caches and build output."""
-    top_level = {".git", "build", "dist", "runs", "data", ".benchmarks", ".pytest_cache", ".hypothesis"}
+    top_level = {".git", ".venv", "build", "dist", "runs", "data", ".benchmarks", ".pytest_cache", ".hypothesis"}
 
     def ignore(folder: str, names: list[str]) -> set[str]:
         skip = {n for n in names if n == "__pycache__" or n.endswith((".pyc", ".egg-info"))}
@@ -182,7 +185,44 @@ def _expected_modules(src: Path) -> set[str]:
     return out
 
 
-def test_a_plain_pip_install_imports_every_product_module(tmp_path):
+# What a fresh resolution broke before (issue 29): run in the pinned venv, with the test extra.
+PINNED_SET_TESTS = ("tests/reliability/test_schemathesis_api.py",
+                    "tests/app/viewer/test_browser.py::test_chromium_renders_the_scene_and_the_detected_grippers")
+
+
+def _pip_install(python: Path, target: str, src: Path, env: dict) -> None:
+    """``pip install -c constraints.txt TARGET`` into the venv; skip when the index cannot be reached, fail otherwise."""
+    # few, short retries so an offline machine skips quickly
+    pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
+                          "--retries", "2", "--timeout", "60", "-c", str(src / "constraints.txt"), target],
+                         cwd=src.parent, env=env, capture_output=True, text=True, timeout=1800)
+    if pip.returncode != 0:
+        log = pip.stdout + pip.stderr
+        if any(marker in log for marker in NETWORK_ERRORS):
+            pytest.skip(f"pip cannot reach the package index, so no fresh install can be built: {log.strip()[-400:]}")
+        pytest.fail(f"pip install -c constraints.txt {target} failed (exit {pip.returncode}):\n{log[-4000:]}")
+
+
+def test_the_constraints_pin_every_declared_dependency_exactly():
+    """Both README commands install with ``-c constraints.txt``: each package is pinned once, to one version."""
+    pins = {}
+    for line in (REPO / "constraints.txt").read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep and version and not re.search(r"[<>~!*+]", version), f"not an exact pin: {line}"
+            assert _norm(name) not in pins, f"{name} pinned twice"
+            pins[_norm(name)] = version
+    project = _pyproject()
+    for requirement in project["dependencies"] + project["optional-dependencies"]["test"]:
+        assert _requirement_name(requirement) in pins, f"{requirement} is declared but not pinned in constraints.txt"
+    assert pins["torch"] == "2.13.0"
+    readme = (REPO / "README.md").read_text()
+    assert readme.count("pip install -c constraints.txt -e .") == 1 and readme.count('pip install -c constraints.txt -e ".[test]"') == 1
+    assert 'pip install -c constraints.txt -e ".[test]"' in (REPO / ".ci" / "run").read_text()
+
+
+def test_a_pinned_install_imports_every_product_module_and_passes_what_broke(tmp_path):
     started = time.monotonic()
     src = _source_copy(tmp_path / "src")
     venv = tmp_path / "venv"
@@ -191,16 +231,9 @@ def test_a_plain_pip_install_imports_every_product_module(tmp_path):
     try:
         subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, env=env, capture_output=True, timeout=300)
         python = venv / "bin" / "python"
-        # not editable, no test extra; the pip cache is used; few, short retries so an offline machine skips quickly
-        pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                              "--retries", "2", "--timeout", "60", str(src)],
-                             cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
+        # not editable, no test extra, the committed pins; the pip cache is used
+        _pip_install(python, str(src), src, env)
         installed = time.monotonic()
-        if pip.returncode != 0:
-            log = pip.stdout + pip.stderr
-            if any(marker in log for marker in NETWORK_ERRORS):
-                pytest.skip(f"pip cannot reach the package index, so no fresh install can be built: {log.strip()[-400:]}")
-            pytest.fail(f"pip install of the repository failed (exit {pip.returncode}):\n{log[-4000:]}")
 
         outside = tmp_path / "elsewhere"
         outside.mkdir()
@@ -222,5 +255,16 @@ def test_a_plain_pip_install_imports_every_product_module(tmp_path):
         assert not missing, f"modules in the source tree but not in the installed package: {sorted(missing)}"
         ckpt = report["default_checkpoint"]
         assert ckpt["loaded"] == ckpt["exists"] and (ckpt["exists"] or "no default checkpoint" in ckpt["why"]), ckpt
+
+        # the test extra from the same pins, and there the tests that a fresh resolution broke
+        _pip_install(python, f"{src}[test]", src, env)
+        pinned = subprocess.run([str(python), "-m", "pytest", "-q", "-p", "no:cacheprovider", *PINNED_SET_TESTS],
+                                cwd=src, env=env, capture_output=True, text=True, timeout=900)
+        summary = pinned.stdout.strip().splitlines()[-1] if pinned.stdout.strip() else ""
+        print(f"in the pinned venv: {summary}")
+        assert pinned.returncode == 0, f"the pinned venv fails (exit {pinned.returncode}):\n{pinned.stdout[-6000:]}\n{pinned.stderr[-2000:]}"
+        passed = int(re.search(r"(\d+) passed", summary)[1]) if re.search(r"(\d+) passed", summary) else 0
+        needed = len(PINNED_SET_TESTS) if shutil.which("chromium") or shutil.which("chromium-browser") else 1
+        assert passed >= needed, f"only {passed} of {len(PINNED_SET_TESTS)} ran in the pinned venv: {summary}"
     finally:
         shutil.rmtree(venv, ignore_errors=True)  # about 3 GB; pytest keeps the last runs' tmp folders

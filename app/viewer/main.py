@@ -21,6 +21,7 @@ from app.api.service import ServiceState
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
 from app.scene_sources import DatasetSource, SceneSource, open_source
+from app.signals import restore_interrupt
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from app.viewer.worker import on_worker
@@ -145,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    restore_interrupt()  # started with `&` from a script, SIGINT arrives ignored: Ctrl+C / kill -INT must still stop it
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:

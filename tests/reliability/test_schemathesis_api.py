@@ -15,6 +15,12 @@ is not rigid, a decision on a grasp that does not exist, a capture whose bytes a
 those are 422s naming the problem, whose status and body the other checks still validate. The
 document's schemas may not be tightened either (tests/app/api/test_openapi.py: the contract only
 grows).
+
+The operations are walked with schemathesis's own API (``get_all_operations`` and each operation's
+``as_strategy``), not with its pytest plugin: the plugin's lazy ``from_fixture`` loader rewrites
+pytest's private ``Function._nodeid``, which pytest 9.2 no longer has, so with pytest 9.2 and
+schemathesis 4.32.5 the plugin errored before its first request (issue 29). Every operation is
+still tested with generated valid and invalid requests; a failure names the operation.
 """
 
 from __future__ import annotations
@@ -24,8 +30,10 @@ import os
 import pytest
 
 schemathesis = pytest.importorskip("schemathesis", reason="schemathesis is not installed (pip install -e '.[test]')")
-from hypothesis import HealthCheck, settings  # noqa: E402
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 from schemathesis.checks import positive_data_acceptance  # noqa: E402
+from schemathesis.generation import GenerationMode  # noqa: E402
 
 from app.api.service import ServiceState, create_app  # noqa: E402
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA  # noqa: E402
@@ -50,9 +58,6 @@ def api_schema(ckpt, synth_root, tmp_path_factory):
     return schemathesis.openapi.from_asgi("/openapi.json", create_app(state))
 
 
-schema = schemathesis.pytest.from_fixture("api_schema")
-
-
 def _cheap(case) -> None:
     """Keep a generated detection body's shape, but make its sampling cheap (see the module docstring)."""
     body = case.body
@@ -64,10 +69,38 @@ def _cheap(case) -> None:
             body["sampler"] = "ddim"
 
 
-@schema.parametrize()
-@settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.filter_too_much])
-def test_every_operation_answers_as_documented(case):
-    if case.operation.path.startswith("/detect"):
-        _cheap(case)
-    case.call_and_validate(excluded_checks=[positive_data_acceptance])
+def _strategies(operation):
+    """Valid and invalid requests for one operation (an operation with nothing to negate has only valid ones)."""
+    out = [operation.as_strategy(GenerationMode.POSITIVE)]
+    try:
+        out.append(operation.as_strategy(GenerationMode.NEGATIVE))
+    except Exception:  # noqa: BLE001 - schemathesis refuses to negate an operation without parameters
+        pass
+    return st.one_of(out)
+
+
+def _check_operation(operation) -> None:
+    """``EXAMPLES`` generated requests to ``operation``, each answered as its document says (raises on the first that is not)."""
+
+    @given(case=_strategies(operation))
+    @settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))
+    def check(case) -> None:
+        if operation.path.startswith("/detect"):
+            _cheap(case)
+        case.call_and_validate(excluded_checks=[positive_data_acceptance])
+
+    check()
+
+
+def test_every_operation_answers_as_documented(api_schema):
+    operations = [result.ok() for result in api_schema.get_all_operations()]
+    assert len(operations) >= 11, f"the document lists only {len(operations)} operations"
+    failures = {}
+    for operation in operations:
+        try:
+            _check_operation(operation)
+        except Exception as exc:  # noqa: BLE001 - every operation is tried; all failures are reported together
+            failures[operation.label] = f"{type(exc).__name__}: {exc}"
+    assert not failures, f"{len(failures)} of {len(operations)} operations answered against their document:\n\n" + \
+        "\n\n".join(f"--- {label}\n{why[:3000]}" for label, why in failures.items())
