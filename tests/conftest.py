@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import base64
+import ctypes
+import gc
 import io
 import itertools
 import json
@@ -48,6 +50,28 @@ def sample_points(samples_root):
 
     ds = Dataset(samples_root)
     return [ds.load_points(s) for s in ds.scene_ids() if ds.files(s).pc]
+
+
+def _malloc_trim():
+    """glibc's ``malloc_trim``, which hands freed heap pages back to the system; None where there is no glibc."""
+    try:
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+_TRIM = _malloc_trim()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def release_memory_after_each_module():
+    """After a module's tests, collect its garbage and give the freed heap back. Without it glibc keeps each module's
+    peak (models, scenes, training batches) and the suite's one process grew to 4 GB; with it the resident size falls
+    back to a few hundred MB between modules (measured on tests/model: 1.7 GB -> 0.7 GB after test_detector)."""
+    yield
+    gc.collect()
+    if _TRIM is not None:
+        _TRIM(0)
 
 
 @pytest.fixture(autouse=True)

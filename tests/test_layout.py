@@ -11,7 +11,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("app", "annotate", "model")
 LAYER = {"app": 2, "annotate": 1, "model": 0}  # app -> annotate -> model
-PANELS = {"scene_panel", "prompt_panel", "results_panel", "annotate_panel", "reach_panel"}
+PANELS = {p.stem for p in (REPO / "app" / "viewer").glob("*_panel.py")}  # every panel, found by its name
 MAX_VIEWER_LINES = 400
 MAX_MODULE_LINES = 500
 
@@ -66,7 +66,8 @@ def test_no_import_cycles(graph):
 
 
 def test_viewer_panels_know_only_the_session(graph):
-    for panel in PANELS:
+    assert {"scene_panel", "prompt_panel", "results_panel", "annotate_panel", "label_panel", "reach_panel"} <= PANELS
+    for panel in sorted(PANELS):
         deps = {d.removeprefix("app.viewer.") for d in graph[f"app.viewer.{panel}"] if d.startswith("app.viewer.")}
         assert not deps & PANELS, f"{panel} imports another panel: {deps & PANELS}"
         assert "tab" not in deps and "main" not in deps, f"{panel} imports what composes it"

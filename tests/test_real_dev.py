@@ -50,7 +50,32 @@ def test_eval_runs_on_it_without_grasp_labels(samples_root, ckpt, capsys):
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert out["pairs"] == 2 and out["cr"] is None, "no CR without grasp labels"
-    assert out["target_rate"] is not None and out["confusion_rate"] is not None and out["success_rate"] is not None
+    for key in ("target_rate", "confusion_rate", "success_rate"):
+        for where in (out, out["raw"]):
+            assert where[key] is not None and 0.0 <= where[key] <= 1.0, f"{key} = {where[key]}"
+
+
+def test_eval_target_rate_is_the_share_of_grasps_holding_the_named_object(samples_root, capsys):
+    """One value by hand: the first pair's delivered grasps (shipped model, so some hold the object), their closing
+    volumes and the labelled mask."""
+    from model.default_checkpoint import DEFAULT_CHECKPOINT
+    from model.detector import Detector
+    from model.evaluate import eval_pairs
+    from model.gripper import points_in_closing_volume
+    from model.pipeline import DetectRequest, Pipeline
+
+    assert main(["eval", "--data", str(REAL_DEV), "--split", "all", "--max-pairs", "1", "--n", "16", "--steps", "10",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    ds = Dataset(REAL_DEV)
+    (pair,), _ = eval_pairs(ds, "all", max_pairs=1)
+    points = ds.load_points(pair.scene_id)
+    mask = ds.load_mask(pair.scene_id, pair.obj, len(points)).astype(bool)
+    delivered = Pipeline(Detector.from_checkpoint(DEFAULT_CHECKPOINT)).run(points, DetectRequest(pair.prompt, n=16, steps=10))
+    inside = points_in_closing_volume(points[:, :3].astype(float), delivered.poses, delivered.widths)
+    holding = [bool(inside[k, mask].any()) for k in range(len(delivered.widths))]
+    assert 0 < sum(holding) < len(holding), "a pair where some grasps hold the object and some do not (seed 0)"
+    assert out["target_rate"] == pytest.approx(sum(holding) / len(holding), abs=1e-9)
 
 
 def test_without_the_clouds_the_error_says_where_they_should_be(tmp_path):

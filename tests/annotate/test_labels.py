@@ -60,8 +60,12 @@ def test_a_viewer_camera_selects_what_the_same_box_does_in_its_own_frame():
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, t
     box = (0.3, 0.2, 0.7, 0.6)
-    expected = select_in_image_box(cam_pts, box, fov_deg=40.0)
-    assert expected.sum() > 30
+    # by hand, in the camera's own frame (x right, y down): u, v in 0..1 across the 40 degree square image
+    u = 0.5 + 0.5 * cam_pts[:, 0] / (cam_pts[:, 2] * np.tan(np.radians(20.0)))
+    v = 0.5 + 0.5 * cam_pts[:, 1] / (cam_pts[:, 2] * np.tan(np.radians(20.0)))
+    expected = (u >= box[0]) & (u <= box[2]) & (v >= box[1]) & (v <= box[3])
+    assert expected.sum() > 30 and (~expected).sum() > 30
+    assert np.array_equal(select_in_image_box(cam_pts, box, fov_deg=40.0), expected)
     got = select_in_rect(world, T, np.radians(40.0), 1.0, box[:2], box[2:])
     assert np.array_equal(got, expected)
     assert np.array_equal(select_in_rect(world, T, np.radians(40.0), 1.0, box[2:], box[:2]), expected), "corner order"

@@ -2,6 +2,7 @@
 SIGKILL mid-review, one deterministic order for the panel and the command line."""
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -10,10 +11,10 @@ import numpy as np
 
 from annotate.doubt import TERMS, load
 from annotate.doubt_features import FEATURES
-from annotate.label_noise import read_truth
+from annotate.label_noise import PlantedError, read_truth
 from annotate.queue_measure import index_order, measure_orders, simulate_review
 from annotate.review_queue import errors_left, review_queue, store_errors_left
-from annotate.review_store import AUTO_OK, AUTO_REJECTED, ReviewStore
+from annotate.review_store import AUTO_OK, AUTO_REJECTED, GraspReview, ReviewStore
 from app.cli import main
 
 
@@ -34,12 +35,35 @@ def test_doubt_order_finds_planted_errors_earlier_than_the_index_order(noisy_roo
     grasps = ReviewStore(noisy_lifted / "review.sqlite").grasps()
     planted = read_truth(noisy_root)
     counts = measure_orders(grasps, planted)["all"]
-    assert counts.planted == len(planted) and counts.filter_rejected + counts.waiting <= counts.planted
-    assert counts.waiting > 5
+    store = ReviewStore(noisy_lifted / "review.sqlite")
+    statuses = [store.grasp(e.scene, e.object, e.row).status for e in planted]  # each planted row looked up on its own
+    assert counts.planted == len(planted)
+    assert counts.filter_rejected == statuses.count(AUTO_REJECTED) > 0, "the filters reject some planted errors"
+    assert counts.waiting == statuses.count(AUTO_OK) > 5
     assert counts.found["doubt@0.25"] >= 0.8 * counts.waiting, counts
     assert counts.found["doubt@0.25"] > counts.found["index@0.25"]
     sim = simulate_review(grasps, planted)
-    assert sim.decided + sim.accepted_rest + sim.left_waiting == sum(g.status == AUTO_OK for g in grasps)
+    n_waiting = sum(g.status == AUTO_OK for g in grasps)
+    assert sim.decided == math.ceil(0.25 * n_waiting)
+    assert sim.decided + sim.accepted_rest + sim.left_waiting == n_waiting
+    assert sim.planted_exported <= counts.waiting - counts.found["doubt@0.25"], "an exported error was left undecided"
+
+
+def _grasp(scene: str, obj: int, idx: int, doubt: float) -> GraspReview:
+    return GraspReview(scene, obj, idx, AUTO_OK, None, np.eye(4), 0.05, AUTO_OK, None, None, None, doubt)
+
+
+def test_the_simulated_reviewer_decides_the_head_and_accepts_only_safe_objects():
+    """Object 0: ten grasps at doubt 0.001 (0.1 % expected wrong; one of them planted), object 1: ten at 0.3. The first
+    25 % of the queue (5 grasps) are object 1's; then object 0 is safe to accept (its planted error is exported), object
+    1's other 5 stay waiting."""
+    grasps = [_grasp("s", 0, k, 0.001) for k in range(10)] + [_grasp("s", 1, k, 0.3) for k in range(10)]
+    planted = [PlantedError("s", 0, 4, "angle"), PlantedError("s", 1, 0, "off_object")]
+    sim = simulate_review(grasps, planted)
+    assert (sim.decided, sim.accepted_rest, sim.left_waiting) == (5, 10, 5)
+    assert (sim.objects_accepted, sim.objects_left, sim.planted_exported) == (1, 1, 1)
+    unsafe = simulate_review([_grasp("s", 0, k, 0.02) for k in range(10)], planted)  # 2 % expected: over the bar
+    assert (unsafe.accepted_rest, unsafe.left_waiting, unsafe.planted_exported) == (0, 7, 0)
 
 
 def test_the_queue_is_deterministic_and_the_cli_prints_it(noisy_lifted, capsys):

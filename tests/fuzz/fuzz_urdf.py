@@ -48,7 +48,6 @@ ATTRIBUTES = ("name", "type", "link", "xyz", "rpy", "lower", "upper", "effort", 
               "offset", "filename", "scale", "size", "radius", "length", "value", "rgba")
 TAGS = ("link", "joint", "parent", "child", "origin", "axis", "limit", "mimic", "visual", "collision", "geometry",
         "mesh", "box", "inertial", "mass", "dynamics", "material", "robot")
-_folder: Path | None = None
 
 
 def _one_line(exc: InputError, prefix: str) -> None:
@@ -59,21 +58,19 @@ def _one_line(exc: InputError, prefix: str) -> None:
 
 def one_input(data: bytes) -> None:
     """Check then load ``data``; raise AssertionError (or let the bug's own exception out) on anything but a clean result."""
-    global _folder
     try:
         summary = check_urdf_bytes(data, NAME)
     except InputError as exc:
         _one_line(exc, f"{NAME} ")
         return
-    if _folder is None:
-        _folder = Path(tempfile.mkdtemp(prefix="fuzz-urdf-"))
-    path = _folder / NAME
-    path.write_bytes(data)
-    try:
-        robot = load_robot(path, summary.links[0])
-    except InputError as exc:
-        _one_line(exc, str(path))
-        return
+    with tempfile.TemporaryDirectory(prefix="fuzz-urdf-") as folder:  # Pinocchio reads a file; none is left behind
+        path = Path(folder) / NAME
+        path.write_bytes(data)
+        try:
+            robot = load_robot(path, summary.links[0])
+        except InputError as exc:
+            _one_line(exc, str(path))
+            return
     for q in (robot.home, robot.lower, robot.upper):
         if not np.isfinite(q).all() or not np.isfinite(robot.fk(q)).all() or not np.isfinite(robot.bones(q)).all():
             raise AssertionError(f"the kinematics at q={q.tolist()} are not finite")

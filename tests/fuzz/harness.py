@@ -6,6 +6,7 @@ one-line error) and ``seeds()`` (small valid inputs made in code), then calls :f
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -51,6 +52,14 @@ def fuzz(one_input: Callable[[bytes], None], seeds: Callable[[], dict[str, bytes
     atheris.Fuzz()
 
 
+def replay(one_input: Callable[[bytes], None], data: bytes) -> None:
+    """One input through a harness in this process, with warnings as errors, exactly as :func:`fuzz` runs it (a numpy
+    RuntimeWarning there is a crash, so it must be one here too)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        one_input(data)
+
+
 def bounded_run(harness: ModuleType, tmp_path: Path, runs: int = 2000) -> None:
     """Run ``harness`` (a module of this folder) as a script on its seeds for ``runs`` inputs; fail on any crash.
 
@@ -60,8 +69,10 @@ def bounded_run(harness: ModuleType, tmp_path: Path, runs: int = 2000) -> None:
     corpus.mkdir()
     for name, data in harness.seeds().items():
         (corpus / name).write_bytes(data)
+    # TMPDIR: whatever the harness writes to a temporary folder stays inside the test's own folder
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
     run = subprocess.run([sys.executable, harness.__file__, f"-runs={runs}", "-seed=1", "-max_total_time=120", str(corpus)],
-                         check=False, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+                         check=False, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     assert f"Done {runs} runs" in run.stderr, run.stderr[-3000:]
     assert not list(tmp_path.glob("crash-*")), "the run wrote a crash input"

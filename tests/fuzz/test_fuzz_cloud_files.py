@@ -9,7 +9,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 
 import fuzz_cloud_files as harness_module  # noqa: E402
-from harness import bounded_run  # noqa: E402
+from harness import bounded_run, replay  # noqa: E402
 
 
 def test_the_seed_corpus_reads_and_cut_seeds_fail_cleanly():
@@ -22,7 +22,7 @@ def test_the_seed_corpus_reads_and_cut_seeds_fail_cleanly():
         assert cloud.shape[1] == (6 if "rgb" in name or "faces" in name or "organised" in name else 3)
         assert np.isfinite(cloud).all() or "organised" in name
         for cut in (len(data) // 3, len(data) - 5):
-            harness_module.one_input(data[:cut])  # raises on anything but a one-line DatasetError or a sound array
+            replay(harness_module.one_input, data[:cut])  # raises on anything but a one-line DatasetError or a sound array
 
 
 def test_a_bounded_atheris_run_finds_no_crash(tmp_path):

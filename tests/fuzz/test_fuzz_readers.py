@@ -10,7 +10,7 @@ sys.path.insert(0, str(HERE))
 
 import fuzz_dataset_files  # noqa: E402
 import fuzz_depth_capture  # noqa: E402
-from harness import bounded_run  # noqa: E402
+from harness import bounded_run, replay  # noqa: E402
 
 
 
@@ -23,14 +23,14 @@ def test_the_depth_seeds_make_clouds_and_cut_seeds_fail_cleanly():
         assert points.shape == (8192, 6), name
         assert (target is not None) == bool(mask), name
         for cut in (len(data) // 2, len(data) - 3):
-            fuzz_depth_capture.one_input(data[:cut])
+            replay(fuzz_depth_capture.one_input, data[:cut])
 
 
 def test_the_dataset_seeds_validate_and_cut_seeds_fail_cleanly():
     for name, data in fuzz_dataset_files.seeds().items():
         fuzz_dataset_files.read(data[0], data[1:])  # valid: no error
         for cut in (len(data) // 2, len(data) - 2):
-            fuzz_dataset_files.one_input(data[:cut])
+            replay(fuzz_dataset_files.one_input, data[:cut])
 
 
 @pytest.mark.parametrize("harness", [fuzz_depth_capture, fuzz_dataset_files], ids=lambda m: m.__name__)
@@ -92,4 +92,4 @@ def test_the_fuzzers_earlier_crashes_now_fail_cleanly():
     assert found
     for path in found:
         harness = next(h for prefix, h in harnesses.items() if path.name.startswith(prefix))
-        harness.one_input(path.read_bytes())
+        replay(harness.one_input, path.read_bytes())  # warnings as errors, as in the fuzzer: a warning was a finding

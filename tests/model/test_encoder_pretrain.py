@@ -30,6 +30,15 @@ def test_a_subset_of_centroids_gets_the_features_of_the_full_set():
     torch.testing.assert_close(part, full[:, pick], rtol=1e-5, atol=1e-5)
 
 
+@pytest.fixture(autouse=True)
+def own_text_cache(text_cache, tmp_path, monkeypatch):
+    """Prompt embeddings from this test alone: a one-prompt encoding that another test put in the shared cache differs
+    from the batched one by ~1e-7, enough to move the learned IoU from 0.305 to 0.203 (issue 36)."""
+    from model.text_encoder import CACHE_ENV
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "text-cache"))
+
+
 @pytest.fixture
 def start(tmp_path) -> Path:
     """A segmenting network with an untrained head (and a barely trained encoder), as a checkpoint."""

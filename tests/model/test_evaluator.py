@@ -85,6 +85,45 @@ def test_labels_come_from_the_exact_checks_and_the_masks(labelled, detector):
     np.testing.assert_array_equal(data.labels[data.pair == 0], free & on & ~other)
 
 
+class PlantingDetector:
+    """The real detector, but the first half of each detection's candidates are the prompted object's own labelled
+    grasps (collision-free antipodal grasps on it): candidates known to succeed, so their labels must be True."""
+
+    def __init__(self, detector: Detector) -> None:
+        self.detector, self.source = detector, Dataset(SCENES)
+
+    def __getattr__(self, name):
+        return getattr(self.detector, name)
+
+    def detect(self, points, prompt, **kw):
+        det = self.detector.detect(points, prompt, **kw)
+        sid = next(s for s in self.source.scene_ids()[:2] if np.array_equal(self.source.load_points(s), points))
+        truth = self.source.load_grasps(sid, self.source.load_prompts(sid).index(prompt))
+        k = min(len(det.widths) // 2, len(truth.widths))
+        poses, widths = det.poses.copy(), det.widths.copy()
+        poses[:k], widths[:k] = truth.poses[:k], truth.widths[:k]
+        return dataclasses.replace(det, poses=poses, widths=widths)
+
+
+def test_candidates_known_to_succeed_are_labelled_true_and_others_by_the_checks(labelled, detector):
+    dataset, _ = labelled
+    data = collect(PlantingDetector(detector), dataset, request=DetectRequest("-", n=8, steps=3, oversample=2), progress=False)
+    planted = np.concatenate([np.arange(len(data.pair))[data.pair == p][:8] for p in np.unique(data.pair)])
+    assert data.labels[planted].mean() >= 0.8, f"labelled grasps of the named object: only {data.labels[planted].mean():.2f} succeed"
+    others = np.setdiff1d(np.arange(len(data.labels)), planted)
+    assert not data.labels[others].all(), "the random model's own samples are not all successes"
+    # and a planted grasp of object 0 asked for under another object's prompt holds the wrong object: not a success
+    sid = dataset.scene_ids()[0]
+    points = dataset.load_points(sid)
+    masks = {j: dataset.load_mask(sid, j, len(points)).astype(bool) for j in range(len(dataset.load_prompts(sid)))}
+    truth = Dataset(SCENES).load_grasps(sid, 0)
+    from model.metrics import grasp_success
+
+    xyz = points[:, :3].astype(float)
+    assert grasp_success(xyz, masks, 0, truth.poses[:8], truth.widths[:8]).mean() >= 0.8
+    assert not grasp_success(xyz, masks, 1, truth.poses[:8], truth.widths[:8]).any()
+
+
 def test_training_learns_and_the_evaluator_rides_in_the_checkpoint(labelled, ckpt, tmp_path, scene_points):
     _, data = labelled
     # a random-weight generator rarely succeeds: train on a learnable stand-in label (a crowded patch) instead

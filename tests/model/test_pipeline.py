@@ -90,13 +90,46 @@ def test_support_is_twin_aware():
     assert support(v).tolist() == [1, 1, 0]
 
 
+def _trimesh_collides(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """Whether each grasp's marker holds a scene point, by trimesh's ray test on each of its convex prisms (a point
+    inside an odd number of prisms is inside the marker, the reference rule): independent of ``model.gripper``'s own
+    plane tests, which ``check`` and ``points_in_gripper`` share."""
+    from trimesh.ray.ray_triangle import RayMeshIntersector
+
+    from model.gripper import gripper_prisms
+
+    out = np.zeros(len(widths), bool)
+    for k, (pose, width) in enumerate(zip(poses, widths)):
+        near = np.linalg.norm(points - pose[:3, 3], axis=1) < 0.3  # the marker is within 0.2 m of its origin
+        inside = [RayMeshIntersector(p.apply_transform(pose)).contains_points(points[near]) for p in gripper_prisms(float(width))]
+        out[k] = (np.sum(inside, axis=0) % 2 == 1).any()
+    return out
+
+
+def test_check_agrees_with_trimesh_on_free_and_colliding_grasps(scene):
+    """Labelled (free) grasps, the same pushed 3 cm along their approach into the object, and closed to 1 cm (the
+    fingers inside it): ``check`` and ``points_in_gripper`` against trimesh's ray test, grasp by grasp."""
+    points, gt = scene
+    xyz = points[:, :3].astype(float)
+    free_poses, free_widths = gt.poses[:6], gt.widths[:6]
+    pushed = free_poses.copy()
+    pushed[:, :3, 3] += 0.03 * pushed[:, :3, 2]
+    poses = np.concatenate([free_poses, pushed, free_poses])
+    widths = np.concatenate([free_widths, free_widths, np.full(6, 0.01)])
+    truth = _trimesh_collides(xyz, poses, widths)
+    assert not truth[:6].any() and truth[6:].sum() >= 8, truth
+    np.testing.assert_array_equal(check(xyz, poses, widths)[0], truth)
+    np.testing.assert_array_equal(points_in_gripper(xyz, poses, widths).any(1), truth)
+
+
 def test_delivery_is_n_grasps_passing_first_with_reasons(pipeline, scene):
     points = scene[0]
     out = pipeline.run(points, DetectRequest("Take the blue mug", n=12, steps=3, oversample=2))
     v = out.verdicts
     assert len(out.widths) == 12 and len(out.raw.widths) == 24
     assert v.passed.tolist() == sorted(v.passed.tolist(), reverse=True)
-    collides = points_in_gripper(points[:, :3], out.poses, out.widths).any(1)
+    xyz = points[:, :3].astype(float)
+    collides = _trimesh_collides(xyz, out.poses, out.widths)  # not the pipeline's own geometry
     held = points_in_closing_volume(points[:, :3], out.poses, out.widths).sum(1)
     np.testing.assert_array_equal(v.collides, collides)
     np.testing.assert_array_equal(v.passed, ~collides & (held >= 1))

@@ -1,6 +1,7 @@
 """The viewer's Annotate mode driven in-process: decisions land in the store at once, conflicts are refused."""
 
 import json
+import sqlite3
 
 import numpy as np
 import pytest
@@ -96,19 +97,45 @@ def test_doubt_order_steps_through_the_cli_queue_across_scenes(server, lifted, c
     assert panel.current.status == "auto_ok" and panel.queue() == cli
 
 
-def test_accept_the_rest_only_where_few_errors_are_expected(server, lifted):
-    s = _session(server, lifted, "dan", order=THIS_SCENE)
-    panel = s.annotate
-    g = panel.current
+def _store_with_doubts(lifted, tmp_path, doubts: dict[tuple[str, int], float]) -> ReviewStore:
+    """A copy of the lifted store whose listed objects' grasps all have the given doubt."""
+    copy = tmp_path / "review.sqlite"
+    copy.write_bytes((lifted / "review.sqlite").read_bytes())
+    con = sqlite3.connect(copy)
+    with con:
+        for (scene, obj), doubt in doubts.items():
+            assert con.execute("UPDATE doubts SET doubt = ? WHERE scene = ? AND obj = ?", (doubt, scene, obj)).rowcount > 0
+    con.close()
+    return ReviewStore(copy)
+
+
+def test_accept_the_rest_only_where_few_errors_are_expected(server, lifted, tmp_path):
+    scene = _session(server, lifted, "dan", order=THIS_SCENE).annotate.scene_id  # the scene a new tab opens
     store = ReviewStore(lifted / "review.sqlite")
-    waiting = [r for r in store.grasps(g.scene, g.obj) if r.status == "auto_ok"]
-    expected = sum(r.doubt for r in waiting) / len(waiting)
-    n = panel.accept_rest_of_object()
-    after = [r.status for r in store.grasps(g.scene, g.obj)]
-    if expected < 0.01:
-        assert n == len(waiting) and "auto_ok" not in after
-    else:
-        assert n == 0 and "Not accepted" in panel.info.content and after.count("auto_ok") == len(waiting)
+    counts = {obj: sum(g.status == "auto_ok" for g in store.grasps(scene, obj)) for obj in store.objects(scene)}
+    safe, risky = [obj for obj, n in sorted(counts.items()) if n >= 2][:2]
+    # one object under the 1 % bar (0.2 % expected wrong), one far over it (50 %)
+    store = _store_with_doubts(lifted, tmp_path, {(scene, safe): 0.002, (scene, risky): 0.5})
+    s = ViewerTab(ViewerSession(server, open_source(lifted), None), review_store=store)
+    panel = s.annotate
+    panel.reviewer.value = "dan"
+    panel.order.value = THIS_SCENE
+    assert panel.scene_id == scene
+
+    def select_waiting(obj: int) -> None:
+        panel.select(next(k for k, g in enumerate(panel.rows) if (g.scene, g.obj) == (scene, obj) and g.status == "auto_ok"))
+
+    select_waiting(risky)
+    assert panel.accept_rest_of_object() == 0
+    assert "Not accepted" in panel.info.content and "50.0%" in panel.info.content
+    assert [g.status for g in store.grasps(scene, risky)].count("auto_ok") == counts[risky], "nothing decided"
+
+    select_waiting(safe)
+    assert panel.accept_rest_of_object() == counts[safe]
+    after = [g for g in store.grasps(scene, safe) if g.status == "accepted"]
+    assert len(after) == counts[safe] and {g.reviewer for g in after} == {"dan"}
+    assert not [g for g in store.grasps(scene, safe) if g.status == "auto_ok"]
+    assert [g.status for g in store.grasps(scene, risky)].count("auto_ok") == counts[risky], "only that object"
 
 
 def test_the_panel_says_when_the_queue_is_done(server, lifted, tmp_path):

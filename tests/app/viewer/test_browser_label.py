@@ -17,7 +17,7 @@ import numpy as np
 import viser.transforms as vtf
 from PIL import Image
 
-from annotate.labels import load_labels, read_manifest, select_in_rect
+from annotate.labels import load_labels, read_manifest
 from app.scene_sources import open_source
 from app.viewer.label_panel import WORLD_R
 from app.viewer.main import Viewer
@@ -87,10 +87,16 @@ def test_a_box_dragged_in_chromium_is_named_saved_and_loads_back(samples_root, t
                                    "return [r.left, r.top, r.width, r.height]; })()")
         expect_lo = ((DRAG[0][0] - canvas[0] + 0.5) / canvas[2], (DRAG[0][1] - canvas[1] + 0.5) / canvas[3])
         assert np.allclose(lo, expect_lo, atol=0.01) and np.allclose(aspect, canvas[2] / canvas[3], rtol=0.02), (lo, expect_lo)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = vtf.SO3(wxyz).as_matrix(), position
-        expected = select_in_rect(panel.points[:, :3] @ WORLD_R.T, T, fov, aspect, lo, hi)
-        assert expected.sum() > 20, "the box covers part of the cloud"
+        # which points fall in the dragged box, by hand: into the browser camera's frame (x right, y down, z ahead),
+        # then the pinhole with its vertical field of view and the canvas's aspect
+        R = vtf.SO3(wxyz).as_matrix()
+        cam = (panel.points[:, :3] @ WORLD_R.T - position) @ R
+        tan = np.tan(fov / 2.0)
+        u = 0.5 + 0.5 * cam[:, 0] / (cam[:, 2] * tan * aspect)
+        v = 0.5 + 0.5 * cam[:, 1] / (cam[:, 2] * tan)
+        (u0, v0), (u1, v1) = np.minimum(lo, hi), np.maximum(lo, hi)
+        expected = (cam[:, 2] > 0) & (u >= u0) & (u <= u1) & (v >= v0) & (v <= v1)
+        assert expected.sum() > 20 and (~expected).sum() > 20, "the box covers part of the cloud"
         assert len(panel.labels) == 1 and np.array_equal(panel.labels.owner == 0, expected)
 
         prompt = "grasp the thing in the box"

@@ -1,0 +1,122 @@
+"""Deliberate breakages of the product, applied from outside its source, to show that a test can fail.
+
+A pytest plugin: ``LGRASP6D_BREAK=NAME PYTHONPATH=tests python -m pytest -p breakages TESTS``. It
+replaces one function (or reading of one file) before any test module is imported, and the tests
+that guard that behaviour must then fail. The audit of issue 36 lists each breakage beside the
+test that catches it; none of them edits a product file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import os
+import types
+from pathlib import Path
+
+import numpy as np
+
+
+def _patch(module: str, name: str, value) -> None:
+    setattr(importlib.import_module(module), name, value)
+
+
+def review_queue_divides_by_zero() -> None:
+    """``GET /review/queue`` raises (a server error) on every request."""
+    def broken(*args, **kwargs):
+        return 1 / 0
+    _patch("app.api.routers.review", "review_queue", broken)
+
+
+def accept_rest_never() -> None:
+    """"Accept the rest of this object" is never offered."""
+    from annotate.review_queue import ErrorsLeft
+    ErrorsLeft.accept_rest_ok = property(lambda self: False)
+
+
+def grasp_success_never() -> None:
+    """Every candidate is labelled a failure."""
+    def never(points, masks, target, poses, widths, *args, **kwargs):
+        return np.zeros(len(widths), bool)
+    _patch("model.metrics", "grasp_success", never)
+    _patch("model.evaluator_data", "grasp_success", never)
+
+
+def simulated_review_never_accepts() -> None:
+    """The export simulation leaves every undecided grasp waiting (counts still add up)."""
+    from annotate import queue_measure
+    real = queue_measure.simulate_review
+
+    def broken(grasps, planted, share=0.25):
+        sim = real(grasps, planted, share)
+        return queue_measure.ExportSimulation(sim.decided, 0, sim.left_waiting + sim.accepted_rest, 0,
+                                              sim.objects_left + sim.objects_accepted, 0)
+    queue_measure.simulate_review = broken
+
+
+def ga6d_io_without_errstate() -> None:
+    """``model/ga6d_io.py`` without its ``np.errstate`` guards (a singular rotation warns again)."""
+    module = importlib.import_module("model.ga6d_io")
+    proxy = types.ModuleType("numpy-without-errstate")
+    proxy.__dict__.update(np.__dict__)
+    proxy.errstate = lambda **kwargs: contextlib.nullcontext()
+    module.np = proxy
+
+
+def select_in_rect_flips_v() -> None:
+    """The Label mode's box selection reads the image upside down."""
+    from annotate import labels
+    real = labels.project
+
+    def flipped(*args, **kwargs):
+        uv, front = real(*args, **kwargs)
+        return np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]), front
+    labels.project = flipped
+
+
+def label_panel_imports_annotate_panel() -> None:
+    """``app/viewer/label_panel.py`` reads as if it imported another panel."""
+    real = Path.read_text
+
+    def read_text(self, *args, **kwargs):
+        text = real(self, *args, **kwargs)
+        return text + "\nimport app.viewer.annotate_panel\n" if self.name == "label_panel.py" else text
+    Path.read_text = read_text
+
+
+def target_rate_negative() -> None:
+    """The target rate comes out as -7."""
+    def broken(*args, **kwargs):
+        return -7.0
+    for module in ("model.metrics", "model.evaluate"):
+        with contextlib.suppress(AttributeError, ImportError):
+            if hasattr(importlib.import_module(module), "target_rate"):
+                _patch(module, "target_rate", broken)
+
+
+def fingers_never_hit() -> None:
+    """The gripper's finger prisms never hold a point (the stem and bar still do)."""
+    from model import gripper
+    real = gripper._marker_hits
+
+    def broken(*args, **kwargs):
+        m, p, part = real(*args, **kwargs)
+        keep = part != 3
+        return m[keep], p[keep], part[keep]
+    gripper._marker_hits = broken
+
+
+BREAKAGES = {f.__name__: f for f in (review_queue_divides_by_zero, accept_rest_never, grasp_success_never,
+                                      simulated_review_never_accepts, ga6d_io_without_errstate, select_in_rect_flips_v,
+                                      label_panel_imports_annotate_panel, target_rate_negative, fingers_never_hit)}
+
+
+def pytest_configure(config) -> None:
+    name = os.environ.get("LGRASP6D_BREAK")
+    if name is None:
+        raise SystemExit(f"breakages: set LGRASP6D_BREAK to one of {', '.join(BREAKAGES)}")
+    if name not in BREAKAGES:
+        raise SystemExit(f"breakages: unknown LGRASP6D_BREAK={name!r}; one of {', '.join(BREAKAGES)}")
+    BREAKAGES[name]()
+    config.add_cleanup(lambda: None)
+    print(f"breakages: {name} applied")
