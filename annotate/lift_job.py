@@ -1,8 +1,8 @@
 """``lgrasp6d lift``: a Grasp-Anything 2D folder + depth maps -> a Grasp-Anything-6D folder and a review store.
 
-Per scene: read the 2D files, lift (:mod:`annotate.lift`), filter (:mod:`annotate.grasp_filters`),
+Per scene: read the 2D files, lift (:mod:`annotate.lift.lift`), filter (:mod:`annotate.lift.grasp_filters`),
 then write the masks, the passing grasps, the prompts, every lifted grasp and its doubt
-(:mod:`annotate.scene_doubt`; the model's opinion in the parent process, one model) into the review store,
+(:mod:`annotate.doubt.scene_doubt`; the model's opinion in the parent process, one model) into the review store,
 and the point cloud *last*: a scene whose ``pc/`` file exists and whose grasps have doubt scores
 is finished, so a re-run skips it (resumable), a killed run redoes only the scene it was in, and a
 re-run over a store lifted before doubts existed scores its scenes (decisions are kept). Workers lift in parallel; the
@@ -22,15 +22,15 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from annotate.ga2d_io import GA2DDataset
-from annotate.grasp_filters import filter_scene
-from annotate.lift import LiftedScene, lift_geometry
-from annotate.model_opinion import ModelOpinion
-from annotate.review_store import ReviewStore, default_store_path
-from annotate.scene_doubt import score_scene
-from model import ga6d_io
+from annotate.lift.ga2d_io import GA2DDataset
+from annotate.lift.grasp_filters import filter_scene
+from annotate.lift.lift import LiftedScene, lift_geometry
+from annotate.doubt.model_opinion import ModelOpinion
+from annotate.review.review_store import ReviewStore, default_store_path
+from annotate.doubt.scene_doubt import score_scene
+from model.io import ga6d_io
 from model.errors import DatasetError, InputError, LGrasp6DError
-from model.npy import loads_npy
+from model.io.npy import loads_npy
 
 MAX_DEPTH_BYTES = 64 * 1024 * 1024
 

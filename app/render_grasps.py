@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from model.atomic import write_atomic
+from model.io.atomic import write_atomic
 from model.errors import InputError
-from model.gripper import FINGER_TIP, HALF_SPAN, REFERENCE_WIDTH, STEM_TOP, gripper_collides
-from model.metrics import grasp_landing
+from model.geometry.gripper import FINGER_TIP, HALF_SPAN, REFERENCE_WIDTH, STEM_TOP, gripper_collides
+from model.evaluation.metrics import grasp_landing
 
 PANEL_W, PANEL_H = 640, 480
 HEADER_PX, FOOTER_PX = 26, 44  # the footer holds two legend rows

@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 from benchmarks.load_test import run_load
 from app.api.server import BackgroundServer
 from app.api.service import ServiceState
-from app.scene_sources import open_source
-from model.checkpoint import save_checkpoint
-from model.detector import Detector
-from model.network import LGrasp6DNet
+from app.clouds.scene_sources import open_source
+from model.io.checkpoint import save_checkpoint
+from model.sampling.detector import Detector
+from model.network.network import LGrasp6DNet
 
 SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"
 

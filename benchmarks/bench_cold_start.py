@@ -6,7 +6,7 @@ two fresh Python processes on the shipped checkpoint (or CKPT) and a demo scene:
 * **cold** (the baseline): import, load the detector, then time the first ``Pipeline.run`` (64
   grasps, DDIM-20, the checkpoint's guidance) and a second one with another prompt and seed (the scene is encoded afresh: the
   warm figure);
-* **warmed**: the same after ``model.pipeline.warm_up`` (what the viewer and ``lgrasp6d serve``
+* **warmed**: the same after ``model.sampling.pipeline.warm_up`` (what the viewer and ``lgrasp6d serve``
   now run before they print their address), so the first request a user sends is the one timed.
 
 The table gives the medians and each first request against the warm one (ratio 1.0: no cold-start
@@ -27,10 +27,10 @@ ROOT = Path(__file__).resolve().parents[1]
 CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
-from model.default_checkpoint import resolve_checkpoint
-from model.detector import Detector
-from model.ga6d_io import Dataset
-from model.pipeline import DetectRequest, Pipeline, warm_up
+from model.sampling.default_checkpoint import resolve_checkpoint
+from model.sampling.detector import Detector
+from model.io.ga6d_io import Dataset
+from model.sampling.pipeline import DetectRequest, Pipeline, warm_up
 t_import = time.perf_counter()
 ckpt, warm = sys.argv[1], sys.argv[2] == "1"
 detector = Detector.from_checkpoint(resolve_checkpoint(ckpt or None), device="cpu")

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 from trimesh.ray.ray_triangle import RayMeshIntersector
 
 
-from model.gripper import gripper_collides, gripper_mesh, points_in_gripper
+from model.geometry.gripper import gripper_collides, gripper_mesh, points_in_gripper
 
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "grasp-anything-6d" / "pc"
 

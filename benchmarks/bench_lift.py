@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 
 
-from annotate.ga2d_io import GA2DDataset
-from annotate.grasp_filters import SceneCollider
-from annotate.lift import lift_geometry
+from annotate.lift.ga2d_io import GA2DDataset
+from annotate.lift.grasp_filters import SceneCollider
+from annotate.lift.lift import lift_geometry
 from annotate.lift_job import lift_dataset
-from annotate.synth import synthesize
-from model.gripper import points_in_gripper
+from annotate.synth.synth import synthesize
+from model.geometry.gripper import points_in_gripper
 
 
 def main() -> int:

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA
 from app.ik.reachability import POSITION_TOL, ORIENTATION_TOL_DEG, Solver, pre_grasp, reach_one
 from app.ik.robot import load_robot
-from model.ga6d_io import Dataset
+from model.io.ga6d_io import Dataset
 
 BUDGET_MS = 20.0
 

@@ -11,7 +11,7 @@ Run: ``python -m benchmarks.bench_review_queue [--seed 41] [--scenes 24] [--nois
    object" only where the estimated errors left are below 1 %: how many planted errors that exports.
 
 ``--fit`` first makes a second set with ``--fit-seed`` and fits the doubt model's weights on it
-(``annotate/doubt_weights.json``); the measured seed is never used for fitting.
+(``annotate/doubt/doubt_weights.json``); the measured seed is never used for fitting.
 """
 
 from __future__ import annotations
@@ -26,15 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
-from annotate import doubt
-from annotate.label_noise import KINDS, read_truth
+from annotate.doubt import doubt
+from annotate.synth.label_noise import KINDS, read_truth
 from annotate.lift_job import lift_dataset
-from annotate.model_opinion import ModelOpinion
-from annotate.queue_measure import measure_orders, simulate_review
-from annotate.review_store import AUTO_OK, ReviewStore
-from annotate.synth import synthesize
-from model.default_checkpoint import load_detector
-from model.pipeline import Pipeline
+from annotate.doubt.model_opinion import ModelOpinion
+from annotate.review.queue_measure import measure_orders, simulate_review
+from annotate.review.review_store import AUTO_OK, ReviewStore
+from annotate.synth.synth import synthesize
+from model.sampling.default_checkpoint import load_detector
+from model.sampling.pipeline import Pipeline
 
 
 def make_set(root: Path, seed: int, scenes: int, noise: float, workers: int, opinion) -> tuple[ReviewStore, list, dict]:
@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=41, help="seed of the measured set (never fitted on)")
     p.add_argument("--scenes", type=int, default=24)
     p.add_argument("--noise", type=float, default=0.1)
-    p.add_argument("--fit", action="store_true", help="first fit annotate/doubt_weights.json on --fit-seed")
+    p.add_argument("--fit", action="store_true", help="first fit annotate/doubt/doubt_weights.json on --fit-seed")
     p.add_argument("--fit-seed", type=int, default=31)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--checkpoint", help="detector for the model's opinion (default: the shipped one)")

@@ -20,10 +20,10 @@ import numpy as np
 import torch
 
 
-from model.diffusion import GuidedEps, Schedule, ddim_step, ddim_timesteps, ddpm_step, guidance_embeddings, sample
-from model.guidance import FORMS, guidance_form
-from model.network import ANCHOR_MODES, LGrasp6DNet
-from model.reference_ops import encode_reference, predict_noise_reference
+from model.sampling.diffusion import GuidedEps, Schedule, ddim_step, ddim_timesteps, ddpm_step, guidance_embeddings, sample
+from model.sampling.guidance import FORMS, guidance_form
+from model.network.network import ANCHOR_MODES, LGrasp6DNet
+from model.network.reference_ops import encode_reference, predict_noise_reference
 
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "grasp-anything-6d" / "pc"
 N_GRASPS = 64

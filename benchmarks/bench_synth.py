@@ -13,7 +13,7 @@ import argparse
 import tempfile
 
 
-from annotate.synth import synthesize
+from annotate.synth.synth import synthesize
 
 
 def _run(scenes: int, seed: int, workers: int, with_2d: bool):

@@ -25,15 +25,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 import viser
 
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 from app.viewer.result import DetectSettings
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from app.viewer.worker import on_worker
-from model.checkpoint import save_checkpoint
+from model.io.checkpoint import save_checkpoint
 from model.defaults import DEFAULT_OVERSAMPLE
-from model.detector import Detector
-from model.network import LGrasp6DNet
+from model.sampling.detector import Detector
+from model.network.network import LGrasp6DNet
 
 BUDGET_S = 0.5
 SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"

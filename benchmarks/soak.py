@@ -27,10 +27,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from app.api.server import BackgroundServer
 from app.api.service import ServiceState
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 from app.viewer.main import Viewer
 from app.viewer.result import DetectSettings
-from model.detector import Detector
+from model.sampling.detector import Detector
 
 SHIPPED = ROOT / "checkpoints" / "lgrasp6d-minilm.pt"
 

@@ -18,8 +18,8 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from annotate.lift_convention import FOV_DEG  # noqa: E402
-from model.ga6d_io import Dataset  # noqa: E402
+from annotate.lift.lift_convention import FOV_DEG  # noqa: E402
+from model.io.ga6d_io import Dataset  # noqa: E402
 
 
 def main(argv: list[str]) -> int:

@@ -2,10 +2,10 @@
 
 Run: ``python docs/label_real_dev.py [--clouds ../shared/fixtures/grasp-anything-6d] [--out data/real-dev]``.
 Each object of ``boxes.json`` is a box in the dataset camera's image, chosen by looking at the
-cloud, refined to the object's points by the Label mode's own tools (``annotate.labels``:
+cloud, refined to the object's points by the Label mode's own tools (``annotate.labels.labels``:
 ``select_in_image_box``, ``refine_selection``; later objects win shared points) and saved as the
 viewer's Save does (``save_labels``: ``pc_mask/``, ``grasp_prompt/``, the ``labels.json``
-manifest with each step). The manifest's ``"clouds"`` tells ``model.ga6d_io.Dataset`` where the
+manifest with each step). The manifest's ``"clouds"`` tells ``model.io.ga6d_io.Dataset`` where the
 clouds are, so ``lgrasp6d eval --data data/real-dev`` reads them from ``../shared``; only the
 labels are kept in the repository. ``--figure`` draws every labelled scene to check by eye.
 """
@@ -23,8 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from annotate.labels import MANIFEST, MANIFEST_FORMAT, LabelSet, refine_selection, save_labels, select_in_image_box, support_plane  # noqa: E402
-from model.ga6d_io import Dataset  # noqa: E402
+from annotate.labels.labels import MANIFEST, MANIFEST_FORMAT, LabelSet, refine_selection, save_labels, select_in_image_box, support_plane  # noqa: E402
+from model.io.ga6d_io import Dataset  # noqa: E402
 
 MIN_POINTS = 8  # an object refined to fewer points than this is a labelling mistake, not an object
 
@@ -81,8 +81,8 @@ def draw(labelled: dict, path: Path, columns: int = 6) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from annotate.labels import PALETTE
-    from annotate.lift_convention import FOV_DEG
+    from annotate.labels.labels import PALETTE
+    from annotate.lift.lift_convention import FOV_DEG
 
     f = 0.5 / np.tan(np.radians(FOV_DEG / 2))
     rows = -(-len(labelled) // columns)

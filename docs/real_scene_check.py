@@ -21,10 +21,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from model.detector import Detector  # noqa: E402
-from model.ga6d_io import Dataset  # noqa: E402
-from model.gripper import gripper_collides, points_in_closing_volume  # noqa: E402
-from model.pipeline import DetectRequest, Pipeline  # noqa: E402
+from model.sampling.detector import Detector  # noqa: E402
+from model.io.ga6d_io import Dataset  # noqa: E402
+from model.geometry.gripper import gripper_collides, points_in_closing_volume  # noqa: E402
+from model.sampling.pipeline import DetectRequest, Pipeline  # noqa: E402
 
 
 def main() -> int:

@@ -16,9 +16,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from model.checkpoint import load_checkpoint, save_checkpoint, with_evaluator
-from model.guidance import FORMS, guidance_form
-from model.network import ANCHOR_MODES
+from model.io.checkpoint import load_checkpoint, save_checkpoint, with_evaluator
+from model.sampling.guidance import FORMS, guidance_form
+from model.network.network import ANCHOR_MODES
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
-from app.scene_sources import CloudFolderSource
-from model.default_checkpoint import resolve_checkpoint
-from model.detector import Detector
+from app.clouds.scene_sources import CloudFolderSource
+from model.sampling.default_checkpoint import resolve_checkpoint
+from model.sampling.detector import Detector
 from model.errors import LGrasp6DError
-from model.pipeline import DetectRequest, Pipeline
+from model.sampling.pipeline import DetectRequest, Pipeline
 
 
 def main() -> int:

@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 from app.viewer.main import Viewer
-from model.default_checkpoint import load_detector
+from model.sampling.default_checkpoint import load_detector
 from model.errors import LGrasp6DError
 
 

@@ -5,7 +5,7 @@ DEFAULT_SAMPLER = "ddim"
 DEFAULT_STEPS = 20  # DDIM steps: quality is flat from 10 on for the shipped checkpoint (MODEL_CARD.md, steps table)
 DEFAULT_W = 0.2  # the paper's negative guidance scale
 DEFAULT_OVERSAMPLE = 4  # K: raw candidates per returned grasp (chosen on the validation folder, MODEL_CARD.md)
-DEFAULT_GUIDANCE = "paper"  # the guidance form a checkpoint without its own choice uses (model.guidance)
+DEFAULT_GUIDANCE = "paper"  # the guidance form a checkpoint without its own choice uses (model.sampling.guidance)
 # Each form's default (w, w_neg): its main scale and, where it has one, the separate negative strength.
 # A checkpoint may record its own measured choice (config["sampling"]), which then wins.
 GUIDANCE_SCALES: dict[str, tuple[float, float | None]] = {
@@ -17,7 +17,7 @@ GUIDANCE_SCALES: dict[str, tuple[float, float | None]] = {
 }
 
 # The bounds of one detection request, the same in the API, the viewer and the commands
-# (model.pipeline.DetectRequest.check_bounds): a shared service must not be asked for 75 s of work.
+# (model.sampling.pipeline.DetectRequest.check_bounds): a shared service must not be asked for 75 s of work.
 MAX_GRASPS = 1024  # grasps returned per prompt
 MAX_GRASPS_LARGE = 16384  # the commands' --allow-large-n (a batch job on one's own machine)
 MAX_STEPS = 200  # DDIM steps (T)

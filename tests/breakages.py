@@ -30,7 +30,7 @@ def review_queue_divides_by_zero() -> None:
 
 def accept_rest_never() -> None:
     """"Accept the rest of this object" is never offered."""
-    from annotate.review_queue import ErrorsLeft
+    from annotate.review.review_queue import ErrorsLeft
     ErrorsLeft.accept_rest_ok = property(lambda self: False)
 
 
@@ -38,13 +38,13 @@ def grasp_success_never() -> None:
     """Every candidate is labelled a failure."""
     def never(points, masks, target, poses, widths, *args, **kwargs):
         return np.zeros(len(widths), bool)
-    _patch("model.metrics", "grasp_success", never)
-    _patch("model.evaluator_data", "grasp_success", never)
+    _patch("model.evaluation.metrics", "grasp_success", never)
+    _patch("model.training.evaluator_data", "grasp_success", never)
 
 
 def simulated_review_never_accepts() -> None:
     """The export simulation leaves every undecided grasp waiting (counts still add up)."""
-    from annotate import queue_measure
+    from annotate.review import queue_measure
     real = queue_measure.simulate_review
 
     def broken(grasps, planted, share=0.25):
@@ -55,8 +55,8 @@ def simulated_review_never_accepts() -> None:
 
 
 def ga6d_io_without_errstate() -> None:
-    """``model/ga6d_io.py`` without its ``np.errstate`` guards (a singular rotation warns again)."""
-    module = importlib.import_module("model.ga6d_io")
+    """``model/io/ga6d_io.py`` without its ``np.errstate`` guards (a singular rotation warns again)."""
+    module = importlib.import_module("model.io.ga6d_io")
     proxy = types.ModuleType("numpy-without-errstate")
     proxy.__dict__.update(np.__dict__)
     proxy.errstate = lambda **kwargs: contextlib.nullcontext()
@@ -65,7 +65,7 @@ def ga6d_io_without_errstate() -> None:
 
 def select_in_rect_flips_v() -> None:
     """The Label mode's box selection reads the image upside down."""
-    from annotate import labels
+    from annotate.labels import labels
     real = labels.project
 
     def flipped(*args, **kwargs):
@@ -75,12 +75,12 @@ def select_in_rect_flips_v() -> None:
 
 
 def label_panel_imports_annotate_panel() -> None:
-    """``app/viewer/label_panel.py`` reads as if it imported another panel."""
+    """``app/viewer/panels/label_panel.py`` reads as if it imported another panel."""
     real = Path.read_text
 
     def read_text(self, *args, **kwargs):
         text = real(self, *args, **kwargs)
-        return text + "\nimport app.viewer.annotate_panel\n" if self.name == "label_panel.py" else text
+        return text + "\nimport app.viewer.panels.annotate_panel\n" if self.name == "label_panel.py" else text
     Path.read_text = read_text
 
 
@@ -88,7 +88,7 @@ def target_rate_negative() -> None:
     """The target rate comes out as -7."""
     def broken(*args, **kwargs):
         return -7.0
-    for module in ("model.metrics", "model.evaluate"):
+    for module in ("model.evaluation.metrics", "model.evaluation.evaluate"):
         with contextlib.suppress(AttributeError, ImportError):
             if hasattr(importlib.import_module(module), "target_rate"):
                 _patch(module, "target_rate", broken)
@@ -96,7 +96,7 @@ def target_rate_negative() -> None:
 
 def fingers_never_hit() -> None:
     """The gripper's finger prisms never hold a point (the stem and bar still do)."""
-    from model import gripper
+    from model.geometry import gripper
     real = gripper._marker_hits
 
     def broken(*args, **kwargs):

@@ -32,7 +32,7 @@ def samples_root() -> Path:
 @pytest.fixture(scope="session")
 def sample_grasps(samples_root):
     """All real grasp sets as (name, poses, widths), loaded with the project's safe reader."""
-    from model.ga6d_io import Dataset
+    from model.io.ga6d_io import Dataset
 
     ds = Dataset(samples_root)
     out = []
@@ -46,7 +46,7 @@ def sample_grasps(samples_root):
 @pytest.fixture(scope="session")
 def sample_points(samples_root):
     """All real point clouds as a list of (P, 6) arrays."""
-    from model.ga6d_io import Dataset
+    from model.io.ga6d_io import Dataset
 
     ds = Dataset(samples_root)
     return [ds.load_points(s) for s in ds.scene_ids() if ds.files(s).pc]
@@ -77,7 +77,7 @@ def release_memory_after_each_module():
 @pytest.fixture(autouse=True)
 def text_cache(tmp_path_factory, monkeypatch):
     """Prompt embeddings go to a per-session temp cache, never to the user's ~/.cache."""
-    from model.text_encoder import CACHE_ENV
+    from model.network.text_encoder import CACHE_ENV
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path_factory.getbasetemp() / "text-cache"))
 
@@ -87,8 +87,8 @@ def ckpt(tmp_path_factory) -> Path:
     """A tiny random-weight MiniLM checkpoint in the current format, for exercising the tools."""
     import torch
 
-    from model.checkpoint import save_checkpoint
-    from model.network import LGrasp6DNet
+    from model.io.checkpoint import save_checkpoint
+    from model.network.network import LGrasp6DNet
 
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"

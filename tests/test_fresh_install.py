@@ -154,7 +154,7 @@ if "model" in imported:
     import model
     report["model_file"] = model.__file__
 try:  # without the repository's checkpoints/ folder the front ends fall back to browsing, not crash
-    from model.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
+    from model.sampling.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
     detector, why = load_detector(None, "cpu")
     report["default_checkpoint"] = {"path": str(DEFAULT_CHECKPOINT), "exists": DEFAULT_CHECKPOINT.is_file(),
                                     "loaded": detector is not None, "why": why}

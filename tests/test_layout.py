@@ -11,7 +11,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("app", "annotate", "model")
 LAYER = {"app": 2, "annotate": 1, "model": 0}  # app -> annotate -> model
-PANELS = {p.stem for p in (REPO / "app" / "viewer").glob("*_panel.py")}  # every panel, found by its name
+PANELS = {p.stem for p in (REPO / "app" / "viewer" / "panels").glob("*_panel.py")}  # every panel, found by its name
 MAX_VIEWER_LINES = 400
 MAX_MODULE_LINES = 500
 
@@ -65,14 +65,60 @@ def test_no_import_cycles(graph):
             visit(node, [node])
 
 
+def _room(module: str) -> str:
+    """The folder (package) a module lives in: ``model.sampling.pipeline`` -> ``model.sampling``."""
+    path = REPO.joinpath(*module.split("."))
+    return module if (path / "__init__.py").is_file() else module.rsplit(".", 1)[0]
+
+
+def test_sibling_rooms_import_in_one_direction(graph):
+    """Between two subpackages of one folder (``model.sampling`` and ``model.network``, ``annotate.doubt`` and
+    ``annotate.review``) imports go one way; a package and its own subpackages may use each other (``app.api`` composes
+    ``app.api.routers``, which use its shared modules)."""
+    rooms: dict[str, set[str]] = {}
+    for a, deps in graph.items():
+        for b in deps:
+            ra, rb = _room(a), _room(b)
+            if ra != rb and ra.rsplit(".", 1)[0] == rb.rsplit(".", 1)[0] and "." in ra and "." in rb:
+                rooms.setdefault(ra, set()).add(rb)
+    both = sorted({tuple(sorted((a, b))) for a, deps in rooms.items() for b in deps if a in rooms.get(b, ())})
+    assert not both, f"sibling packages importing each other: {both}"
+    assert rooms["model.sampling"] >= {"model.network", "model.geometry"} and "model.sampling" not in rooms["model.network"]
+
+
+def _viewer_deps(graph, module: str) -> set[str]:
+    """The viewer modules ``module`` imports, by file name (``app.viewer.panels.scene_panel`` -> ``scene_panel``)."""
+    return {d.rsplit(".", 1)[-1] for d in graph[module] if d.startswith("app.viewer.")}
+
+
 def test_viewer_panels_know_only_the_session(graph):
     assert {"scene_panel", "prompt_panel", "results_panel", "annotate_panel", "label_panel", "reach_panel"} <= PANELS
     for panel in sorted(PANELS):
-        deps = {d.removeprefix("app.viewer.") for d in graph[f"app.viewer.{panel}"] if d.startswith("app.viewer.")}
+        deps = _viewer_deps(graph, f"app.viewer.panels.{panel}")
         assert not deps & PANELS, f"{panel} imports another panel: {deps & PANELS}"
         assert "tab" not in deps and "main" not in deps, f"{panel} imports what composes it"
-    session_deps = {d.removeprefix("app.viewer.") for d in graph["app.viewer.session"] if d.startswith("app.viewer.")}
-    assert not session_deps & PANELS, "the session must not know its panels"
+    assert not _viewer_deps(graph, "app.viewer.session") & PANELS, "the session must not know its panels"
+
+
+MAX_MODULES_PER_FOLDER = 12
+
+
+def test_no_folder_holds_more_than_a_dozen_modules():
+    """Rooms, not one hall: a folder of the product holds at most a dozen modules of its own (subpackages aside)."""
+    crowded = {}
+    for pkg in PACKAGES:  # app/commands is the CLI's registry, one module per subcommand, and may hold more
+        for folder in [REPO / pkg, *[p.parent for p in (REPO / pkg).rglob("__init__.py")]]:
+            n = len([p for p in folder.glob("*.py") if p.name != "__init__.py"])
+            if n > MAX_MODULES_PER_FOLDER and folder != REPO / "app" / "commands":
+                crowded[str(folder.relative_to(REPO))] = n
+    assert not crowded, f"folders over {MAX_MODULES_PER_FOLDER} modules: {crowded}"
+
+
+def test_every_subpackage_says_what_it_holds():
+    """Each subpackage has an ``__init__`` with a docstring, the line the README's "Where things live" repeats."""
+    missing = [str(p.parent.relative_to(REPO)) for pkg in PACKAGES for p in (REPO / pkg).rglob("__init__.py")
+               if p.parent != REPO / pkg and not ast.get_docstring(ast.parse(p.read_text()))]
+    assert not missing, f"subpackages without a docstring: {missing}"
 
 
 def test_modules_stay_small():

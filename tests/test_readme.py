@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from model.ga6d_io import Dataset
+from model.io.ga6d_io import Dataset
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"

@@ -10,8 +10,8 @@ import pytest
 
 from app.cli import main
 from model.errors import DatasetError
-from model.evaluate import final_noun
-from model.ga6d_io import Dataset
+from model.evaluation.evaluate import final_noun
+from model.io.ga6d_io import Dataset
 
 REAL_DEV = Path(__file__).resolve().parents[1] / "data" / "real-dev"
 
@@ -58,11 +58,11 @@ def test_eval_runs_on_it_without_grasp_labels(samples_root, ckpt, capsys):
 def test_eval_target_rate_is_the_share_of_grasps_holding_the_named_object(samples_root, capsys):
     """One value by hand: the first pair's delivered grasps (shipped model, so some hold the object), their closing
     volumes and the labelled mask."""
-    from model.default_checkpoint import DEFAULT_CHECKPOINT
-    from model.detector import Detector
-    from model.evaluate import eval_pairs
-    from model.gripper import points_in_closing_volume
-    from model.pipeline import DetectRequest, Pipeline
+    from model.sampling.default_checkpoint import DEFAULT_CHECKPOINT
+    from model.sampling.detector import Detector
+    from model.evaluation.evaluate import eval_pairs
+    from model.geometry.gripper import points_in_closing_volume
+    from model.sampling.pipeline import DetectRequest, Pipeline
 
     assert main(["eval", "--data", str(REAL_DEV), "--split", "all", "--max-pairs", "1", "--n", "16", "--steps", "10",
                  "--json"]) == 0

@@ -1,7 +1,7 @@
 """Turn an uploaded capture into the model's input: points, or depth + intrinsics (+ RGB, + target mask).
 
 Uploads are untrusted: sizes are capped before parsing, ``.npy`` headers are checked against the
-bytes (:mod:`model.npy`, no pickles), images are decoded with Pillow's size limit, and every
+bytes (:mod:`model.io.npy`, no pickles), images are decoded with Pillow's size limit, and every
 problem is an :class:`~model.errors.InputError` naming the part and what is wrong (a 422).
 """
 
@@ -13,9 +13,9 @@ import json
 import numpy as np
 from PIL import Image
 
-from app.cloud_prep import MAX_FOCAL, MIN_FOCAL, MODEL_POINTS, Workspace, depth_to_points, prepare
+from app.clouds.cloud_prep import MAX_FOCAL, MIN_FOCAL, MODEL_POINTS, Workspace, depth_to_points, prepare
 from model.errors import DatasetError, InputError
-from model.npy import loads_npy
+from model.io.npy import loads_npy
 
 MIN_POINTS = 512
 MAX_PIXELS = 4096 * 4096

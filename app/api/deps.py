@@ -11,9 +11,9 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
 
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 from app.api.state import ServiceState
-from app.scene_sources import ViewScene
+from app.clouds.scene_sources import ViewScene
 from model.errors import LGrasp6DError
 
 

@@ -8,7 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator
 
 from model.defaults import (DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, MAX_GRASPS, MAX_NEGATIVES,
                             MAX_OVERSAMPLE, MAX_PROMPT, MAX_SEED, MAX_STEPS, MAX_W)
-from model.guidance import FORMS
+from model.sampling.guidance import FORMS
 
 Matrix4 = list[list[float]]
 
@@ -22,7 +22,7 @@ class DetectParams(BaseModel):
     prompt: str = Field(..., min_length=1, max_length=MAX_PROMPT, description="what to grasp, e.g. 'grasp the blue mug'")
     n: int = Field(DEFAULT_N, ge=1, le=MAX_GRASPS, description="number of grasps returned")
     sampler: Literal["ddim", "ddpm"] = DEFAULT_SAMPLER
-    steps: int = Field(DEFAULT_STEPS, ge=1, le=MAX_STEPS, description="DDIM steps (DDPM always runs all T = 200)")
+    steps: int = Field(DEFAULT_STEPS, ge=1, le=MAX_STEPS, description="DDIM steps (DDPM always runs all of the checkpoint's T steps)")
     w: float | None = Field(None, ge=0.0, le=MAX_W, description="the guidance form's scale (default: the checkpoint's for its form, else the form's own)")
     npg: bool | None = Field(None, description="negative prompt guidance on/off (default: the checkpoint's choice)")
     guidance: Literal[FORMS] | None = Field(None, description="guidance form: paper, cfg, composable, perp or where (default: the checkpoint's)")

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 from app.api.job_queue import JobQueue
 from app.ik.robot import Robot
-from app.scene_sources import SceneSource
-from model.detector import Detector
-from model.pipeline import Pipeline
+from app.clouds.scene_sources import SceneSource
+from model.sampling.detector import Detector
+from model.sampling.pipeline import Pipeline
 
 DEFAULT_MAX_UPLOAD = 50 * 1024 * 1024
 

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from app.commands.sample import add_form_arguments
-from model.default_checkpoint import resolve_checkpoint
-from model.atomic import write_atomic
+from model.sampling.default_checkpoint import resolve_checkpoint
+from model.io.atomic import write_atomic
 from model.defaults import DEFAULT_STEPS
 from model.errors import LGrasp6DError
-from model.ga6d_io import Dataset
-from model.npg_analysis import SETTINGS, NPGAnalysis, embed_tsne, format_counts, sample_npg_sets
+from model.io.ga6d_io import Dataset
+from model.evaluation.npg_analysis import SETTINGS, NPGAnalysis, embed_tsne, format_counts, sample_npg_sets
 
 DPI = 100
 PANEL_PX = 600  # each panel is PANEL_PX x PANEL_PX; the figure is 2 * PANEL_PX wide
@@ -124,7 +124,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from model.detector import Detector
+    from model.sampling.detector import Detector
 
     if not str(args.out).lower().endswith(".png"):
         raise LGrasp6DError(f"--out must name a .png file, got {args.out!r}")

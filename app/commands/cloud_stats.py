@@ -1,7 +1,7 @@
 """``lgrasp6d cloud-stats DIR [DIR ...] [--names a,b] [--limit N] [--json]``: point-cloud statistics side by side.
 
 One column per Grasp-Anything-6D folder, each cell ``min–max (median)`` over its clouds (see
-``annotate/cloud_stats.py`` and ``docs/cloud-stats.md``). Unreadable clouds are skipped with a
+``annotate/labels/cloud_stats.py`` and ``docs/cloud-stats.md``). Unreadable clouds are skipped with a
 warning line on stderr.
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from annotate.cloud_stats import folder_stats, markdown_table, summarise
+from annotate.labels.cloud_stats import folder_stats, markdown_table, summarise
 from model.errors import InputError
 
 

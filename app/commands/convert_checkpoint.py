@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from model.convert import CONFIG, convert_checkpoint
+from model.sampling.convert import CONFIG, convert_checkpoint
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

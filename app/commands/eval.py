@@ -10,8 +10,8 @@ from dataclasses import replace
 
 from app.commands.sample import add_sampler_arguments, pipeline_from_args, request_from_args
 from model.errors import LGrasp6DError
-from model.evaluate import SMALL_OBJECT_POINTS, evaluate
-from model.ga6d_io import Dataset
+from model.evaluation.evaluate import SMALL_OBJECT_POINTS, evaluate
+from model.io.ga6d_io import Dataset
 
 LABELS = {
     "success_rate": "grasp success (collision-free, on the named object)",

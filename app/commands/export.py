@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from annotate.export import export_reviewed
-from annotate.review_store import ReviewStore
+from annotate.review.export import export_reviewed
+from annotate.review.review_store import ReviewStore
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -8,9 +8,9 @@ import sys
 
 from tqdm import tqdm
 
-from model.dataset_summary import summarize
+from model.io.dataset_summary import summarize
 from model.errors import DatasetError
-from model.ga6d_io import Dataset
+from model.io.ga6d_io import Dataset
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

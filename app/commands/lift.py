@@ -6,9 +6,9 @@ import argparse
 import sys
 
 from annotate.lift_job import lift_dataset, parse_shard
-from annotate.model_opinion import ModelOpinion
-from model.default_checkpoint import load_detector
-from model.pipeline import Pipeline
+from annotate.doubt.model_opinion import ModelOpinion
+from model.sampling.default_checkpoint import load_detector
+from model.sampling.pipeline import Pipeline
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

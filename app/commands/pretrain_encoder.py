@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from model.encoder_pretrain import PretrainConfig, pretrain
+from model.training.encoder_pretrain import PretrainConfig, pretrain
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -13,7 +13,7 @@ from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.reachability import reachability
 from app.ik.robot import load_robot
 from model.errors import InputError
-from model.npy import loads_npy
+from model.io.npy import loads_npy
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

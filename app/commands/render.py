@@ -13,12 +13,12 @@ from collections import Counter
 import numpy as np
 
 from app.commands.sample import add_guidance_arguments
-from model.default_checkpoint import resolve_checkpoint
+from model.sampling.default_checkpoint import resolve_checkpoint
 from app.render_grasps import PALETTE, STATUS_STYLE, grasp_status, render_grasps, save_png
 from model.errors import LGrasp6DError
 from model.defaults import DEFAULT_STEPS
-from model.ga6d_io import Dataset
-from model.gripper import gripper_collides
+from model.io.ga6d_io import Dataset
+from model.geometry.gripper import gripper_collides
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,8 +81,8 @@ def run(args: argparse.Namespace) -> int:
         title = f"{_short(args.scene)}: ground truth, {len(widths)} grasps drawn, CFR {cfr:.2f}"
         summary = title
     else:
-        from model.detector import Detector
-        from model.pipeline import DetectRequest, Pipeline
+        from model.sampling.detector import Detector
+        from model.sampling.pipeline import DetectRequest, Pipeline
 
         if args.target is not None and args.target not in scene.masks:
             raise LGrasp6DError(f"--target {args.target}: scene {args.scene!r} has no mask for object {args.target}")

@@ -1,6 +1,6 @@
 """``lgrasp6d review``: accept / reject lifted grasps from a script, exactly as the viewer's Annotate mode does.
 
-``--queue`` prints the review queue (:mod:`annotate.review_queue`), most doubtful first: the same
+``--queue`` prints the review queue (:mod:`annotate.review.review_queue`), most doubtful first: the same
 queue the Annotate panel steps through in doubt order.
 """
 
@@ -10,8 +10,8 @@ import argparse
 import getpass
 import json
 
-from annotate.review_queue import review_queue, store_errors_left
-from annotate.review_store import ACCEPTED, REJECTED, ReviewError, ReviewStore
+from annotate.review.review_queue import review_queue, store_errors_left
+from annotate.review.review_store import ACCEPTED, REJECTED, ReviewError, ReviewStore
 
 
 def _indices(text: str | None) -> list[int]:

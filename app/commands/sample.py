@@ -10,12 +10,12 @@ import numpy as np
 
 from model.defaults import (DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS, GUIDANCE_SCALES, MAX_GRASPS,
                             MAX_GRASPS_LARGE, MAX_OVERSAMPLE, MAX_STEPS)
-from model.detector import Detector
+from model.sampling.detector import Detector
 from model.errors import LGrasp6DError
-from model.default_checkpoint import resolve_checkpoint
-from model.ga6d_io import Dataset
-from model.guidance import FORMS
-from model.pipeline import DetectRequest, Delivery, Pipeline
+from model.sampling.default_checkpoint import resolve_checkpoint
+from model.io.ga6d_io import Dataset
+from model.sampling.guidance import FORMS
+from model.sampling.pipeline import DetectRequest, Delivery, Pipeline
 
 
 def add_guidance_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,14 +31,14 @@ def add_guidance_arguments(parser: argparse.ArgumentParser) -> None:
 def add_form_arguments(parser: argparse.ArgumentParser) -> None:
     """``--guidance FORM``, ``--w``, ``--w-neg``: what guidance means when it is on (None each: the checkpoint's)."""
     parser.add_argument("--guidance", choices=FORMS, metavar="FORM",
-                        help=f"guidance form: {', '.join(FORMS)} (default: the checkpoint's; see model/guidance.py)")
+                        help=f"guidance form: {', '.join(FORMS)} (default: the checkpoint's; see model/sampling/guidance.py)")
     parser.add_argument("--w", type=float, help="the form's guidance scale (default: the checkpoint's for its form, "
                         f"else the form's own: {', '.join(f'{k} {v[0]:g}' for k, v in GUIDANCE_SCALES.items())})")
     parser.add_argument("--w-neg", type=float, help="negative strength of the composable and perp forms (default: the form's)")
 
 
 def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options shared by every command that detects: one detection request (``model.pipeline.DetectRequest``)."""
+    """Options shared by every command that detects: one detection request (``model.sampling.pipeline.DetectRequest``)."""
     parser.add_argument("--checkpoint", help="checkpoint file (default: checkpoints/lgrasp6d-minilm.pt in the repository, if present)")
     parser.add_argument("--data", required=True, help="a Grasp-Anything-6D folder")
     parser.add_argument("--n", type=int, default=DEFAULT_N, help=f"grasps returned per prompt, 1..{MAX_GRASPS} (default {DEFAULT_N})")

@@ -6,14 +6,14 @@ import argparse
 
 import uvicorn
 
-from annotate.review_store import open_store
+from annotate.review.review_store import open_store
 from app.api.server import read_token
 from app.api.service import DEFAULT_MAX_UPLOAD, ServiceState, create_app
-from model.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
-from model.pipeline import warm_up
+from model.sampling.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
+from model.sampling.pipeline import warm_up
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import load_robot
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -10,9 +10,9 @@ import argparse
 import os
 import sys
 
-from annotate.ga6d_style import STYLES
-from annotate.synth import scene_id, synthesize
-from model.ga6d_io import Dataset
+from annotate.synth.ga6d_style import STYLES
+from annotate.synth.synth import scene_id, synthesize
+from model.io.ga6d_io import Dataset
 from model.errors import LGrasp6DError
 
 

@@ -7,11 +7,11 @@ import json
 import sys
 from pathlib import Path
 
-from model.default_checkpoint import resolve_checkpoint
-from model.atomic import write_atomic
-from model.detector import Detector
-from model.ga6d_io import Dataset
-from model.report_tables import TABLES, markdown, run_all
+from model.sampling.default_checkpoint import resolve_checkpoint
+from model.io.atomic import write_atomic
+from model.sampling.detector import Detector
+from model.io.ga6d_io import Dataset
+from model.evaluation.report_tables import TABLES, markdown, run_all
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from model.network import ANCHOR_MODES
-from model.train import TrainConfig, train
+from model.network.network import ANCHOR_MODES
+from model.training.train import TrainConfig, train
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -9,15 +9,15 @@ from pathlib import Path
 
 import torch
 
-from model.default_checkpoint import resolve_checkpoint
-from model import evaluator_data
-from model.checkpoint import with_evaluator
-from model.detector import Detector
+from model.sampling.default_checkpoint import resolve_checkpoint
+from model.training import evaluator_data
+from model.io.checkpoint import with_evaluator
+from model.sampling.detector import Detector
 from model.errors import LGrasp6DError
-from model.evaluator import GraspEvaluator
-from model.evaluator_train import train
-from model.ga6d_io import Dataset
-from model.pipeline import DetectRequest
+from model.network.evaluator import GraspEvaluator
+from model.training.evaluator_train import train
+from model.io.ga6d_io import Dataset
+from model.sampling.pipeline import DetectRequest
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

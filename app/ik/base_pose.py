@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from model.atomic import write_atomic
+from model.io.atomic import write_atomic
 from model.errors import InputError
 
 _C = _S = np.sqrt(0.5)

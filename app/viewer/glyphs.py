@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from model.gripper import REFERENCE_WIDTH, gripper_mesh
+from model.geometry.gripper import REFERENCE_WIDTH, gripper_mesh
 
 COLOURS = {
     "denoising": (120, 170, 255),

@@ -15,19 +15,19 @@ from pathlib import Path
 import numpy as np
 import viser
 
-from annotate.review_store import ReviewStore, open_store
+from annotate.review.review_store import ReviewStore, open_store
 from app.api.server import BackgroundServer, is_loopback, read_token
 from app.api.service import ServiceState
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
-from app.scene_sources import DatasetSource, SceneSource, open_source
+from app.clouds.scene_sources import DatasetSource, SceneSource, open_source
 from app.signals import restore_interrupt
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from app.viewer.worker import on_worker
-from model.pipeline import Pipeline, warm_up
-from model.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
-from model.detector import Detector
+from model.sampling.pipeline import Pipeline, warm_up
+from model.sampling.default_checkpoint import DEFAULT_CHECKPOINT, load_detector
+from model.sampling.detector import Detector
 from model.errors import LGrasp6DError
 
 log = logging.getLogger("lgrasp6d.viewer")

@@ -1,6 +1,6 @@
 """A finished detection as the viewer shows it, and how it is scored against the scene's masks.
 
-The pipeline ranks and checks the grasps (:mod:`model.pipeline`); this only adds what a viewer
+The pipeline ranks and checks the grasps (:mod:`model.sampling.pipeline`); this only adds what a viewer
 user reads beside them: which object the prompt names, whether each grasp landed on it, the
 paper metrics of the delivered and the raw sample, and which scene prompt the learned negative
 is nearest to. Scoring never changes the order.
@@ -13,18 +13,18 @@ from typing import Any
 
 import numpy as np
 
-from app import grasp_labels
+from app.viewer import verdicts
 from app.prompt_match import match_prompt
-from app.scene_sources import ViewScene
-from model.detector import Detection, Detector
-from model.evaluate import detection_metrics
-from model.metrics import grasp_landing
-from model.pipeline import MIN_HELD_POINTS, Delivery, DetectRequest
+from app.clouds.scene_sources import ViewScene
+from model.sampling.detector import Detection, Detector
+from model.evaluation.evaluate import detection_metrics
+from model.evaluation.metrics import grasp_landing
+from model.sampling.pipeline import MIN_HELD_POINTS, Delivery, DetectRequest
 
 
 @dataclass(frozen=True)
 class DetectSettings(DetectRequest):
-    """A detection request (every default from ``model.pipeline``) plus the viewer's comparison toggle."""
+    """A detection request (every default from ``model.sampling.pipeline``) plus the viewer's comparison toggle."""
 
     compare: bool = False
 
@@ -43,7 +43,7 @@ class Result:
 
     settings: DetectSettings
     delivery: Delivery
-    checks: grasp_labels.GraspChecks
+    checks: verdicts.GraspVerdicts
     metrics: dict[str, Any] = field(default_factory=dict)
     raw_metrics: dict[str, Any] = field(default_factory=dict)
     target: int | None = None
@@ -93,7 +93,7 @@ def score_result(
     if target is not None and target in scene.masks:
         on_target, on_other = grasp_landing(points, scene.masks, target, delivery.poses, delivery.widths)
     v = delivery.verdicts
-    checks = grasp_labels.GraspChecks(v.collides, on_target, on_other, v.held >= MIN_HELD_POINTS)
+    checks = verdicts.GraspVerdicts(v.collides, on_target, on_other, v.held >= MIN_HELD_POINTS)
     kw = dict(gt=scene.grasps.get(target) if target is not None else None, masks=scene.masks, target=target,
               n_objects=len(scene.prompts) or None)
     metrics = detection_metrics(points, delivery.poses, delivery.widths, delivery.vectors, **kw)

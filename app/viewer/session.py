@@ -23,14 +23,14 @@ import numpy as np
 import viser
 from scipy.spatial import cKDTree
 
-from app.cloud_prep import Workspace
-from app.scene_sources import SceneSource, ViewScene
+from app.clouds.cloud_prep import Workspace
+from app.clouds.scene_sources import SceneSource, ViewScene
 from app.viewer import worker
 from app.viewer.result import DetectSettings, Result, score_result
-from model.detector import Detector, Progress
-from model.diffusion import Cancelled
+from model.sampling.detector import Detector, Progress
+from model.sampling.diffusion import Cancelled
 from model.errors import LGrasp6DError
-from model.pipeline import Pipeline
+from model.sampling.pipeline import Pipeline
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +43,7 @@ Topic = Literal[
     "focus",        # the object of interest changed: int | None
     "prompt",       # a prompt was asked for (a scene prompt clicked): str
     "job",          # a detection started (True) or ended (False)
-    "progress",     # a denoising state: model.detector.Progress
+    "progress",     # a denoising state: model.sampling.detector.Progress
     "result",       # a detection finished: Result
     "notice",       # a detection could not start or failed: the message
     "pick",         # a delivered grasp was picked: its index

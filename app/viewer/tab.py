@@ -11,14 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 from app.ik.robot import Robot
-from app.viewer.annotate_panel import AnnotatePanel
-from app.viewer.label_panel import LabelPanel
-from app.viewer.prompt_panel import PromptPanel
-from app.viewer.reach_panel import ReachPanel
-from app.viewer.results_panel import ResultsPanel
-from app.viewer.scene_panel import ScenePanel
+from app.viewer.panels.annotate_panel import AnnotatePanel
+from app.viewer.panels.label_panel import LabelPanel
+from app.viewer.panels.prompt_panel import PromptPanel
+from app.viewer.panels.reach_panel import ReachPanel
+from app.viewer.panels.results_panel import ResultsPanel
+from app.viewer.panels.scene_panel import ScenePanel
 from app.viewer.session import ViewerSession
 
 

@@ -2,14 +2,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from annotate.antipodal import MAX_APPROACH_DEG, MU, antipodal_pairs, sample_object_grasps
-from annotate.grasp_checks import GraspChecker, points_in_palm, surface_samples
-from annotate.objects import make_object
-from annotate.render import Renderer, SceneGeometry
-from annotate.scene_layout import Layout, place_objects, sample_camera
-from annotate.lift_convention import intrinsics
-from model.grasp import MAX_WIDTH
-from model.gripper import gripper_collides, points_in_closing_volume, points_in_gripper
+from annotate.synth.antipodal import MAX_APPROACH_DEG, MU, antipodal_pairs, sample_object_grasps
+from annotate.lift.grasp_checks import GraspChecker, points_in_palm, surface_samples
+from annotate.synth.objects import make_object
+from annotate.synth.render import Renderer, SceneGeometry
+from annotate.synth.scene_layout import Layout, place_objects, sample_camera
+from annotate.lift.lift_convention import intrinsics
+from model.geometry.grasp import MAX_WIDTH
+from model.geometry.gripper import gripper_collides, points_in_closing_volume, points_in_gripper
 
 
 @pytest.fixture(scope="module")

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from scipy.ndimage import gaussian_filter
 
-from annotate.cloud_stats import STATS, cloud_stats, folder_stats, markdown_table, summarise
+from annotate.labels.cloud_stats import STATS, cloud_stats, folder_stats, markdown_table, summarise
 from model.errors import InputError
-from model.ga6d_io import write_points
+from model.io.ga6d_io import write_points
 
 RES = 200  # depth-map pixels a side; clouds sample random pixels of it, as a back-projected image does
 DEPTH = 0.6

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from annotate import doubt
-from annotate.doubt_features import FEATURES, grasp_distance, rect_distance, rect_duplicates
+from annotate.doubt import doubt
+from annotate.doubt.doubt_features import FEATURES, grasp_distance, rect_distance, rect_duplicates
 from model.errors import LGrasp6DError
 
 

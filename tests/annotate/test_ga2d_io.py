@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from annotate import ga2d_io
+from annotate.lift import ga2d_io
 from model.errors import DatasetError, LGrasp6DError, UnsafePickleError
 
 
@@ -67,7 +67,7 @@ def test_unsafe_files_are_refused(tmp_path):
 
 
 def test_grasp_anything_prompt_tuple_is_read(tmp_path):
-    from model import safe_pickle
+    from model.io import safe_pickle
 
     (tmp_path / "prompt").mkdir()
     (tmp_path / "prompt" / "x.pkl").write_bytes(safe_pickle.dumps(("a kitchen table", ["the mug", "the bowl"])))

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from annotate.ga6d_style import MonoDepth, monocular_depth
-from annotate.grasp_filters import SceneCollider
-from annotate.lift_convention import FOV_DEG
-from annotate.render import TABLE_LABEL
-from annotate.synth import generate_scene
+from annotate.synth.ga6d_style import MonoDepth, monocular_depth
+from annotate.lift.grasp_filters import SceneCollider
+from annotate.lift.lift_convention import FOV_DEG
+from annotate.synth.render import TABLE_LABEL
+from annotate.synth.synth import generate_scene
 from app.cli import main
-from model.ga6d_io import Dataset
-from model.gripper import points_in_closing_volume
+from model.io.ga6d_io import Dataset
+from model.geometry.gripper import points_in_closing_volume
 
 SEED, N_SCENES = 5, 2
 
@@ -94,7 +94,7 @@ def test_same_generator_same_estimate():
 
 def test_statistics_fall_inside_the_real_clouds_spread(ga6d_root, samples_root):
     """Each statistic that tells the sources apart (docs/cloud-stats.md) lands within the real fixtures' min-max."""
-    from annotate.cloud_stats import STATS, cloud_stats, folder_stats, summarise
+    from annotate.labels.cloud_stats import STATS, cloud_stats, folder_stats, summarise
 
     real = summarise(folder_stats(samples_root))
     ds = Dataset(ga6d_root)

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from annotate.grasp_filters import SceneCollider, apply_filters
-from annotate.lift import LiftedObject
-from model.gripper import points_in_gripper
+from annotate.lift.grasp_filters import SceneCollider, apply_filters
+from annotate.lift.lift import LiftedObject
+from model.geometry.gripper import points_in_gripper
 
 
 def _box_cloud(rng, centre, half, n):

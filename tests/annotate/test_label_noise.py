@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from annotate import ga2d_io
-from annotate.label_noise import KINDS, TRUTH_FILE, chord, plant, read_truth
+from annotate.lift import ga2d_io
+from annotate.synth.label_noise import KINDS, TRUTH_FILE, chord, plant, read_truth
 from app.cli import main
 from model.errors import InputError
 
@@ -113,8 +113,8 @@ def test_label_noise_needs_the_2d_layout(tmp_path, capsys):
 
 
 def test_planted_angle_errors_are_labels_the_generator_would_not_draw(noisy_root):
-    from annotate.label_noise import noise_rng
-    from annotate.synth import _label_rule, generate_scene
+    from annotate.synth.label_noise import noise_rng
+    from annotate.synth.synth import _label_rule, generate_scene
 
     planted = [e for e in read_truth(noisy_root) if e.kind == "angle"]
     assert planted

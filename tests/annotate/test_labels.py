@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from annotate import labels as L
-from annotate.labels import (
+from annotate.labels import labels as L
+from annotate.labels.labels import (
     JOURNAL, LabelError, LabelSet, clean_selection, grow_selection, label_by_boxes, load_labels, project, read_manifest,
     recover_labels, save_labels, select_in_image_box, select_in_rect, spread_labels, support_plane,
 )
 from model.errors import DatasetError
-from model.ga6d_io import Dataset
+from model.io.ga6d_io import Dataset
 
 REPO = Path(__file__).resolve().parents[2]
 TAN = np.tan(np.radians(27.5))
@@ -279,7 +279,7 @@ def _kill_sets() -> list:
 
 KILL_CHILD = f"""
 import sys, numpy as np
-from annotate.labels import LabelSet, save_labels
+from annotate.labels.labels import LabelSet, save_labels
 {inspect.getsource(_kill_sets)}
 sets = _kill_sets()
 print("ready", flush=True)

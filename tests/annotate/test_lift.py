@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from annotate.ga2d_io import GA2DDataset
-from annotate.lift import centre_depth, cloud_from_depth, lift_geometry, lift_rects, scene_seed
-from annotate.lift_convention import intrinsics, pose_to_rect
+from annotate.lift.ga2d_io import GA2DDataset
+from annotate.lift.lift import centre_depth, cloud_from_depth, lift_geometry, lift_rects, scene_seed
+from annotate.lift.lift_convention import intrinsics, pose_to_rect
 from model.errors import InputError
-from model.grasp import MAX_WIDTH
+from model.geometry.grasp import MAX_WIDTH
 
 
 def _angle(a, b, symmetric=False):

@@ -1,6 +1,6 @@
 import numpy as np
 
-from annotate.lift_convention import (
+from annotate.lift.lift_convention import (
     FINGERTIP_BEYOND_SURFACE,
     PALM_OFFSET,
     back_project,
@@ -10,7 +10,7 @@ from annotate.lift_convention import (
     pose_to_rect,
     rect_to_pose,
 )
-from model.gripper import FINGER_TIP
+from model.geometry.gripper import FINGER_TIP
 
 K = intrinsics()
 

@@ -8,10 +8,10 @@ import pytest
 from PIL import Image
 
 from annotate.lift_job import lift_dataset, load_depth_map, parse_shard
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 from app.cli import main
 from model.errors import InputError
-from model.ga6d_io import Dataset
+from model.io.ga6d_io import Dataset
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from annotate.objects import CATEGORIES, COLOURS, make_object
+from annotate.synth.objects import CATEGORIES, COLOURS, make_object
 
 
 def test_enough_categories_and_colours():

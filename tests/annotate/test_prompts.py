@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from annotate.objects import make_object
-from annotate.prompts import TEMPLATES, make_prompts, noun_phrases
+from annotate.synth.objects import make_object
+from annotate.synth.prompts import TEMPLATES, make_prompts, noun_phrases
 from model.errors import InputError
 
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from annotate.lift_convention import back_project
-from annotate.render import FLOOR_LABEL, N_POINTS, TABLE_LABEL, Renderer, SceneGeometry
-from annotate.scene_layout import sample_layout
+from annotate.lift.lift_convention import back_project
+from annotate.synth.render import FLOOR_LABEL, N_POINTS, TABLE_LABEL, Renderer, SceneGeometry
+from annotate.synth.scene_layout import sample_layout
 
 
 @pytest.fixture(scope="module")

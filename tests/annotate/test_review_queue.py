@@ -9,12 +9,12 @@ import sys
 
 import numpy as np
 
-from annotate.doubt import TERMS, load
-from annotate.doubt_features import FEATURES
-from annotate.label_noise import PlantedError, read_truth
-from annotate.queue_measure import index_order, measure_orders, simulate_review
-from annotate.review_queue import errors_left, review_queue, store_errors_left
-from annotate.review_store import AUTO_OK, AUTO_REJECTED, GraspReview, ReviewStore
+from annotate.doubt.doubt import TERMS, load
+from annotate.doubt.doubt_features import FEATURES
+from annotate.synth.label_noise import PlantedError, read_truth
+from annotate.review.queue_measure import index_order, measure_orders, simulate_review
+from annotate.review.review_queue import errors_left, review_queue, store_errors_left
+from annotate.review.review_store import AUTO_OK, AUTO_REJECTED, GraspReview, ReviewStore
 from app.cli import main
 
 
@@ -94,8 +94,8 @@ def test_index_order_is_the_old_panel_order(noisy_lifted):
 
 REVIEWER = r"""
 import sys
-from annotate.review_queue import review_queue
-from annotate.review_store import ReviewStore
+from annotate.review.review_queue import review_queue
+from annotate.review.review_store import ReviewStore
 store = ReviewStore(sys.argv[1])
 for k, e in enumerate(review_queue(store)):
     store.decide(e.scene, e.obj, [e.idx], "rejected" if k % 2 else "accepted", "killed")

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from annotate.review_store import ReviewConflict, ReviewError, ReviewStore
+from annotate.review.review_store import ReviewConflict, ReviewError, ReviewStore
 
 
 @pytest.fixture
@@ -80,7 +80,7 @@ def test_re_lifting_keeps_decisions(store):
 
 _DECIDER = """
 import sys, time
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 s = ReviewStore(sys.argv[1])
 for i in range(1000):
     s.decide("scene-a", 0, [i % 4], "accepted" if i % 2 else "rejected", "ann")

@@ -1,7 +1,7 @@
 import numpy as np
 import trimesh
 
-from annotate.scene_layout import sample_layout
+from annotate.synth.scene_layout import sample_layout
 
 
 def test_layouts_hold_distractors_in_a_third_and_never_interpenetrate():

@@ -2,13 +2,13 @@
 
 import numpy as np
 
-from annotate import ga2d_io
-from annotate.lift_convention import back_project, describable, intrinsics, pose_centre, pose_to_rect, rect_to_pose
-from annotate.synth import scene_id
+from annotate.lift import ga2d_io
+from annotate.lift.lift_convention import back_project, describable, intrinsics, pose_centre, pose_to_rect, rect_to_pose
+from annotate.synth.synth import scene_id
 from app.cli import main
-from model.dataset_summary import summarize
-from model.ga6d_io import Dataset
-from model.gripper import gripper_collides, points_in_closing_volume
+from model.io.dataset_summary import summarize
+from model.io.ga6d_io import Dataset
+from model.geometry.gripper import gripper_collides, points_in_closing_volume
 
 N_SCENES, SEED = 3, 7  # as in conftest.py
 
@@ -101,7 +101,7 @@ def test_2d_layout_and_truth_follow_the_lift_convention(synth_root):
 def test_scenes_of_another_run_in_out_are_kept_and_reported(tmp_path, capsys):
     import numpy as np
 
-    from model.ga6d_io import write_points
+    from model.io.ga6d_io import write_points
 
     write_points(tmp_path, "my-own-scene", np.zeros((8, 6)))
     assert main(["synth", "--out", str(tmp_path), "--scenes", "1", "--seed", "3", "--quiet"]) == 0

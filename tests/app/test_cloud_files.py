@@ -7,9 +7,9 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from app import cloud_files, pcd_files
-from app.cloud_files import read_cloud_bytes, read_cloud_file
-from app.scene_sources import CloudFolderSource
+from app.clouds import cloud_files, pcd_files
+from app.clouds.cloud_files import read_cloud_bytes, read_cloud_file
+from app.clouds.scene_sources import CloudFolderSource
 from model.errors import DatasetError
 
 
@@ -187,7 +187,7 @@ def test_read_cloud_file_caps_and_empty(tmp_path, monkeypatch):
 
 
 def test_scene_sources_still_exports_the_cap():
-    from app import scene_sources
+    from app.clouds import scene_sources
 
     assert scene_sources.MAX_CLOUD_BYTES == cloud_files.MAX_CLOUD_BYTES == 512 * 1024 * 1024
 
@@ -304,7 +304,7 @@ def test_the_api_answers_a_truncated_cloud_with_a_422_naming_the_file(tmp_path):
     from fastapi.testclient import TestClient
 
     from app.api.service import ServiceState, create_app
-    from app.scene_sources import open_source
+    from app.clouds.scene_sources import open_source
 
     pts = np.random.default_rng(0).uniform(-0.3, 0.3, (2000, 3)) + [0, 0, 0.8]
     good, cut = _ply(pts), _ply(pts)[:-3000]

@@ -2,7 +2,7 @@ import json
 import shutil
 from pathlib import Path
 
-from annotate.cloud_stats import STATS
+from annotate.labels.cloud_stats import STATS
 from app.cli import main
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"

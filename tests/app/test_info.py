@@ -5,7 +5,7 @@ import sys
 import numpy as np
 
 from app.cli import main
-from model.ga6d_io import write_points, write_prompts
+from model.io.ga6d_io import write_points, write_prompts
 
 
 def _json(capsys, *argv):

@@ -15,8 +15,8 @@ from PIL import Image
 from app import cli
 from app.render_grasps import STATUS_STYLE, grasp_status, image_size, marker_segments, render_grasps, save_png
 from model.errors import InputError
-from model.ga6d_io import Dataset
-from model.gripper import gripper_mesh
+from model.io.ga6d_io import Dataset
+from model.geometry.gripper import gripper_mesh
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"

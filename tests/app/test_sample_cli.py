@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from model import default_checkpoint
-from model.checkpoint import save_checkpoint
-from model.network import LGrasp6DNet
+from model.sampling import default_checkpoint
+from model.io.checkpoint import save_checkpoint
+from model.network.network import LGrasp6DNet
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"
@@ -106,7 +106,7 @@ def test_same_seed_same_poses_in_two_separate_processes(ckpt, tmp_path):
 
 def test_bounds_are_checked_before_the_model_loads(capsys, monkeypatch):
     """The API's limits, refused in a fraction of a second: no checkpoint is read for a request out of bounds."""
-    from model.detector import Detector
+    from model.sampling.detector import Detector
 
     def no_load(*args, **kwargs):
         raise AssertionError("the model was loaded before the arguments were checked")
@@ -135,7 +135,7 @@ def test_the_api_and_the_commands_share_one_set_of_bounds(field, inside, outside
 
     from app.api.schemas import DetectParams
     from model.errors import InputError
-    from model.pipeline import DetectRequest
+    from model.sampling.pipeline import DetectRequest
 
     base = {"prompt": "grasp the mug", "npg": True}
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app.cloud_prep import Workspace
-from app.scene_sources import CloudFolderSource, DatasetSource, RGBDSource, open_source
+from app.clouds.cloud_prep import Workspace
+from app.clouds.scene_sources import CloudFolderSource, DatasetSource, RGBDSource, open_source
 from model.errors import DatasetError, InputError
 
 REPO = Path(__file__).resolve().parents[2]

@@ -13,10 +13,10 @@ import numpy as np
 from app.api.server import BackgroundServer
 from app.api.service import ServiceState
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA
-from app.scene_sources import open_source
-from model.default_checkpoint import DEFAULT_CHECKPOINT
-from model.detector import Detector
-from model.ga6d_io import Dataset
+from app.clouds.scene_sources import open_source
+from model.sampling.default_checkpoint import DEFAULT_CHECKPOINT
+from model.sampling.detector import Detector
+from model.io.ga6d_io import Dataset
 
 REPO = Path(__file__).resolve().parents[2]
 SCENE = "synth-0-000000"
@@ -71,7 +71,7 @@ def test_robot_client_gets_the_best_grasp_from_the_service():
 def test_view_rgbd_frame_opens_a_rendered_frame_in_the_viewer(tmp_path, synth_root):
     from PIL import Image
 
-    from annotate.lift_convention import intrinsics
+    from annotate.lift.lift_convention import intrinsics
 
     # a rendered synthetic table (colour JPEG, float depth in metres) as a camera driver saves it:
     # a millimetre 16-bit depth PNG and the intrinsics in a JSON

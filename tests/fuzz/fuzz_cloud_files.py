@@ -1,4 +1,4 @@
-"""Coverage-guided fuzzing (atheris) of the strict point-cloud reader, :func:`app.cloud_files.read_cloud_bytes`.
+"""Coverage-guided fuzzing (atheris) of the strict point-cloud reader, :func:`app.clouds.cloud_files.read_cloud_bytes`.
 
 Every input is read as ``x.ply`` and as ``x.pcd``: it must give a float64 ``(N, 3)`` / ``(N, 6)``
 array or a one-line :class:`~model.errors.DatasetError` naming the file. Any other exception, or a
@@ -22,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from app import cloud_checks, cloud_files, pcd_files
-from app.cloud_files import read_cloud_bytes
+from app.clouds import cloud_checks, cloud_files, pcd_files
+from app.clouds.cloud_files import read_cloud_bytes
 from model.errors import DatasetError
 
 NAMES = ("x.ply", "x.pcd")

@@ -1,6 +1,6 @@
 """Coverage-guided fuzzing (atheris) of the Grasp-Anything-6D file readers: ``.npy`` clouds and masks
-(:func:`model.npy.loads_npy`), pickled grasps and prompts (:func:`model.safe_pickle.loads`), and
-their validators in :mod:`model.ga6d_io`.
+(:func:`model.io.npy.loads_npy`), pickled grasps and prompts (:func:`model.io.safe_pickle.loads`), and
+their validators in :mod:`model.io.ga6d_io`.
 
 The first byte of an input picks the file kind (points, mask, grasps, prompts); the rest is the
 file. It must validate or raise a one-line :class:`~model.errors.DatasetError` naming the file;
@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from model import ga6d_io, npy, safe_pickle  # noqa: E402
+from model.io import ga6d_io, npy, safe_pickle  # noqa: E402
 from model.errors import DatasetError  # noqa: E402
 
 KINDS = ("pc/x.npy", "pc_mask/x_0.npy", "grasp/x_0", "grasp_prompt/x.pkl")

@@ -13,7 +13,7 @@ from harness import bounded_run, replay  # noqa: E402
 
 
 def test_the_seed_corpus_reads_and_cut_seeds_fail_cleanly():
-    from app.cloud_files import read_cloud_bytes
+    from app.clouds.cloud_files import read_cloud_bytes
 
     seeds = harness_module.seeds()
     assert len(seeds) == 18

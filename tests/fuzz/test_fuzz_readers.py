@@ -47,7 +47,7 @@ def test_a_signalling_nan_depth_pixel_is_dropped_without_a_warning():
     import numpy as np
 
     from app.api.captures import depth_capture
-    from model.npy import dumps_npy
+    from model.io.npy import dumps_npy
 
     depth = np.full((48, 64), 0.8, np.float32)
     depth.view(np.uint32)[5, 7] = 0x7F800001  # a signalling NaN
@@ -67,8 +67,8 @@ def test_overflowing_depths_focal_lengths_and_rotations_are_refused_without_a_wa
 
     from app.api.captures import depth_capture
     from model.errors import DatasetError, InputError
-    from model.ga6d_io import validate_grasps
-    from model.npy import dumps_npy
+    from model.io.ga6d_io import validate_grasps
+    from model.io.npy import dumps_npy
 
     depth = np.full((48, 64), 0.8)
     depth[:4] = 1e300  # far beyond any sensor: dropped like a zero pixel

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from model.diffusion import Schedule
-from model.network import LGrasp6DNet
+from model.sampling.diffusion import Schedule
+from model.network.network import LGrasp6DNet
 
 
 @pytest.fixture(scope="module")

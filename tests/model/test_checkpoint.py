@@ -3,7 +3,7 @@ import os
 import pytest
 import torch
 
-from model.checkpoint import FORMAT, CheckpointError, load_checkpoint, save_checkpoint
+from model.io.checkpoint import FORMAT, CheckpointError, load_checkpoint, save_checkpoint
 
 
 def _state():

@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from app.cli import main
-from model.checkpoint import CheckpointError, load_checkpoint
-from model.convert import CONFIG, convert_checkpoint, convert_state_dict
-from model.diffusion import Schedule
-from model.network import LGrasp6DNet
+from model.io.checkpoint import CheckpointError, load_checkpoint
+from model.sampling.convert import CONFIG, convert_checkpoint, convert_state_dict
+from model.sampling.diffusion import Schedule
+from model.network.network import LGrasp6DNet
 
 LISTING = Path(__file__).resolve().parents[3] / "shared" / "notes" / "reference-state-dict.txt"
 DTYPES = {"float32": torch.float32, "float64": torch.float64, "int64": torch.int64}

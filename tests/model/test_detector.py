@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 import torch
 
-from model.checkpoint import CheckpointError, save_checkpoint
-from model.detector import Detection, Detector, Progress, _shared_encoder
-from model.diffusion import Cancelled
+from model.io.checkpoint import CheckpointError, save_checkpoint
+from model.sampling.detector import Detection, Detector, Progress, _shared_encoder
+from model.sampling.diffusion import Cancelled
 from model.errors import InputError, LGrasp6DError
-from model.guidance import guidance_form
-from model.ga6d_io import Dataset
-from model.grasp import normalize_width, poses_to_vectors
-from model.network import LGrasp6DNet
-from model.text_encoder import TextEncoder
+from model.sampling.guidance import guidance_form
+from model.io.ga6d_io import Dataset
+from model.geometry.grasp import normalize_width, poses_to_vectors
+from model.network.network import LGrasp6DNet
+from model.network.text_encoder import TextEncoder
 
 REPO = Path(__file__).resolve().parents[2]
 PROMPT = "Take the blue mug"
@@ -158,10 +158,10 @@ def test_checkpoint_errors(tmp_path, detector):
 def test_a_centred_checkpoint_returns_poses_around_the_scene(tmp_path):
     import torch
 
-    from model.checkpoint import save_checkpoint
-    from model.detector import Detector
-    from model.grasp import centred_to_poses
-    from model.network import LGrasp6DNet
+    from model.io.checkpoint import save_checkpoint
+    from model.sampling.detector import Detector
+    from model.geometry.grasp import centred_to_poses
+    from model.network.network import LGrasp6DNet
 
     torch.manual_seed(0)
     cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized", "representation": "centred"}
@@ -171,7 +171,7 @@ def test_a_centred_checkpoint_returns_poses_around_the_scene(tmp_path):
     rng = np.random.default_rng(0)
     pts = np.c_[rng.uniform(-0.2, 0.2, (8192, 2)) + [3.0, 0.0], rng.uniform(0.5, 0.9, 8192), rng.uniform(0, 1, (8192, 3))]
     d = det.detect(pts, "grasp the mug", n=16, steps=5)
-    assert np.allclose(d.vectors, __import__("model.grasp", fromlist=["poses_to_vectors"]).poses_to_vectors(d.poses, d.widths))
+    assert np.allclose(d.vectors, __import__("model.geometry.grasp", fromlist=["poses_to_vectors"]).poses_to_vectors(d.poses, d.widths))
     centres = d.poses[:, :3, 3] + 0.15575 * d.poses[:, :3, 2]
     assert np.abs(np.median(centres[:, 0]) - 3.0) < 1.0, "positions are relative to the scene, wherever it is"
     bad = dict(cfg, representation="polar")
@@ -183,7 +183,7 @@ def test_a_centred_checkpoint_returns_poses_around_the_scene(tmp_path):
 
 def test_the_noise_clamp_comes_from_the_checkpoint(tmp_path, points, monkeypatch):
     """Old and converted checkpoints keep the reference clamp (1.0); ``eps_clip: null`` turns it off."""
-    import model.detector as detector_module
+    import model.sampling.detector as detector_module
 
     seen = []
     real = detector_module.sample

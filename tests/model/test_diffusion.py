@@ -7,7 +7,7 @@ import threading
 import pytest
 import torch
 
-from model.diffusion import (
+from model.sampling.diffusion import (
     Cancelled,
     Guidance,
     GuidedEps,
@@ -19,8 +19,8 @@ from model.diffusion import (
     sample,
 )
 from model.errors import InputError, LGrasp6DError
-from model.guidance import guidance_form
-from model.network import SceneContext
+from model.sampling.guidance import guidance_form
+from model.network.network import SceneContext
 
 MU, SD = 0.3, 0.5  # the analytic data distribution N(MU, SD^2 I)
 

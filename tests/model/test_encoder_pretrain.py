@@ -5,13 +5,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from model.encoder_pretrain import PRETRAIN_KEY, PretrainConfig, centroid_iou, encode_level1, pretrain
+from model.io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from model.training.encoder_pretrain import PRETRAIN_KEY, PretrainConfig, centroid_iou, encode_level1, pretrain
 from model.errors import LGrasp6DError
-from model.ga6d_io import Dataset
-from model.network import LGrasp6DNet
-from model.pointnet2 import PointNet2Encoder
-from model.train_data import PairDataset
+from model.io.ga6d_io import Dataset
+from model.network.network import LGrasp6DNet
+from model.network.pointnet2 import PointNet2Encoder
+from model.training.train_data import PairDataset
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
@@ -34,7 +34,7 @@ def test_a_subset_of_centroids_gets_the_features_of_the_full_set():
 def own_text_cache(text_cache, tmp_path, monkeypatch):
     """Prompt embeddings from this test alone: a one-prompt encoding that another test put in the shared cache differs
     from the batched one by ~1e-7, enough to move the learned IoU from 0.305 to 0.203 (issue 36)."""
-    from model.text_encoder import CACHE_ENV
+    from model.network.text_encoder import CACHE_ENV
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "text-cache"))
 
@@ -58,7 +58,7 @@ def _iou(path: Path) -> float:
     state = load_checkpoint(path)
     net = LGrasp6DNet(384, local_tokens=True, anchor="mixture", segment=True)
     net.load_state_dict(state["model"])
-    from model.text_encoder import get_text_encoder
+    from model.network.text_encoder import get_text_encoder
 
     pairs = PairDataset(Dataset(SCENES), "all", 2)
     encoder = get_text_encoder("minilm")

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import torch
 
-from model.checkpoint import save_checkpoint
-from model.detector import Detector, _shared_encoder
-from model.evaluate import COLLISION_KEYS, METRICS, SMALL_OBJECT_POINTS, eval_pairs, evaluate, final_noun, has_same_category_distractor
-from model.ga6d_io import Dataset, write_mask, write_points, write_prompts
-from model.network import LGrasp6DNet
-from model.pipeline import DetectRequest
+from model.io.checkpoint import save_checkpoint
+from model.sampling.detector import Detector, _shared_encoder
+from model.evaluation.evaluate import COLLISION_KEYS, METRICS, SMALL_OBJECT_POINTS, eval_pairs, evaluate, final_noun, has_same_category_distractor
+from model.io.ga6d_io import Dataset, write_mask, write_points, write_prompts
+from model.network.network import LGrasp6DNet
+from model.sampling.pipeline import DetectRequest
 
 REPO = Path(__file__).resolve().parents[2]
 FAST = dict(request=DetectRequest(prompt="-", n=6, steps=3))

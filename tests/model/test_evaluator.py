@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 import torch
 
-from model.checkpoint import CheckpointError, with_evaluator
-from model.detector import Detector
-from model.evaluator import PATCH_POINTS, EvaluatorNet, GraspEvaluator, patches
-from model.evaluator_data import collect
-from model.evaluator_train import classification_figures, train
-from model.ga6d_io import Dataset
-from model.gripper import points_in_closing_volume, points_in_gripper
-from model.pipeline import DetectRequest, Pipeline
+from model.io.checkpoint import CheckpointError, with_evaluator
+from model.sampling.detector import Detector
+from model.network.evaluator import PATCH_POINTS, EvaluatorNet, GraspEvaluator, patches
+from model.training.evaluator_data import collect
+from model.training.evaluator_train import classification_figures, train
+from model.io.ga6d_io import Dataset
+from model.geometry.gripper import points_in_closing_volume, points_in_gripper
+from model.sampling.pipeline import DetectRequest, Pipeline
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
@@ -30,7 +30,7 @@ def detector(ckpt) -> Detector:
 def labelled(detector, tmp_path_factory):
     root = tmp_path_factory.mktemp("two-scenes")
     src = Dataset(SCENES)
-    from model.ga6d_io import write_mask, write_points, write_prompts
+    from model.io.ga6d_io import write_mask, write_points, write_prompts
 
     for sid in src.scene_ids()[:2]:
         pts = src.load_points(sid)
@@ -68,7 +68,7 @@ def test_labels_come_from_the_exact_checks_and_the_masks(labelled, detector):
     prompts = dataset.load_prompts(sid)
     scene = detector.encode_scene(points, 0)
     det = detector.detect(points, prompts[0], n=16, steps=3, scene=scene)
-    from model.pipeline import check, repair
+    from model.sampling.pipeline import check, repair
 
     xyz = points[:, :3].astype(float)
     poses, widths = det.poses.copy(), det.widths.copy()
@@ -117,7 +117,7 @@ def test_candidates_known_to_succeed_are_labelled_true_and_others_by_the_checks(
     points = dataset.load_points(sid)
     masks = {j: dataset.load_mask(sid, j, len(points)).astype(bool) for j in range(len(dataset.load_prompts(sid)))}
     truth = Dataset(SCENES).load_grasps(sid, 0)
-    from model.metrics import grasp_success
+    from model.evaluation.metrics import grasp_success
 
     xyz = points[:, :3].astype(float)
     assert grasp_success(xyz, masks, 0, truth.poses[:8], truth.widths[:8]).mean() >= 0.8

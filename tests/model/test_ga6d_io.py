@@ -4,10 +4,10 @@ import zipfile
 import numpy as np
 import pytest
 
-from model import ga6d_io
+from model.io import ga6d_io
 from model.errors import DatasetError, LGrasp6DError
-from model.ga6d_io import Dataset, Scene, write_grasps, write_mask, write_points, write_prompts, write_scene
-from model.safe_pickle import dumps
+from model.io.ga6d_io import Dataset, Scene, write_grasps, write_mask, write_points, write_prompts, write_scene
+from model.io.safe_pickle import dumps
 
 
 def _zip_copy(src, dst, kinds=ga6d_io.KINDS):

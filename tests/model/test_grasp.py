@@ -1,6 +1,6 @@
 import numpy as np
 
-from model.grasp import MAX_WIDTH, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
+from model.geometry.grasp import MAX_WIDTH, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
 
 
 def test_width_normalisation_maps_range_to_unit_interval():
@@ -20,7 +20,7 @@ def test_vectors_round_trip_on_real_grasps(sample_grasps):
 
 
 def test_centred_representation_round_trips_and_is_rotation_independent():
-    from model.grasp import CENTRE_Z, TRANSLATION_SCALE, centred_to_poses, poses_to_centred
+    from model.geometry.grasp import CENTRE_Z, TRANSLATION_SCALE, centred_to_poses, poses_to_centred
 
     rng = np.random.default_rng(3)
     from scipy.spatial.transform import Rotation

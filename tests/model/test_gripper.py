@@ -5,7 +5,7 @@ from scipy.spatial.transform import Rotation
 from trimesh.ray.ray_triangle import RayMeshIntersector
 
 from model.errors import InputError
-from model.gripper import (
+from model.geometry.gripper import (
     FINGER_TIP,
     HALF_SPAN,
     STEM_TOP,
@@ -14,7 +14,7 @@ from model.gripper import (
     points_in_closing_volume,
     points_in_gripper,
 )
-from model.gripper import gripper_prisms
+from model.geometry.gripper import gripper_prisms
 
 def _trimesh_reference(width: float, pose: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """trimesh's answers: contains on the concatenated marker mesh, and the exact-arithmetic value of

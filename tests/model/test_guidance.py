@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from model.diffusion import Guidance, GuidedEps, Schedule, sample
+from model.sampling.diffusion import Guidance, GuidedEps, Schedule, sample
 from model.errors import InputError
-from model.guidance import FORMS, NEUTRAL, combine, guidance_form
-from model.network import ANCHOR_SPREAD, CENTRE, LGrasp6DNet, SceneContext
+from model.sampling.guidance import FORMS, NEUTRAL, combine, guidance_form
+from model.network.network import ANCHOR_SPREAD, CENTRE, LGrasp6DNet, SceneContext
 
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).parent / "data" / "paper_guidance_golden.npz"
@@ -62,7 +62,7 @@ def test_perp_neg_removes_only_the_part_of_the_negative_orthogonal_to_the_prompt
 
 def test_where_form_avoids_the_tokens_the_negative_attends_to():
     """With uniform prompted attention and a negative looking only at token 0, token 0 loses the prior."""
-    from model.guidance import negated_attention
+    from model.sampling.guidance import negated_attention
 
     a0 = torch.full((1, 4), 0.25)
     at = torch.full((1, 4), 0.25)
@@ -89,9 +89,9 @@ def test_the_where_form_needs_an_anchored_network():
 def test_the_paper_form_reproduces_the_sampler_before_guidance_forms(tmp_path):
     """Grasps from the commit before this change (e08a620): the same seeded random anchored network
     (the shipped architecture), scene, prompt and sampling seed, with and without guidance."""
-    from app.scene_sources import open_source
-    from model.checkpoint import save_checkpoint
-    from model.detector import Detector
+    from app.clouds.scene_sources import open_source
+    from model.io.checkpoint import save_checkpoint
+    from model.sampling.detector import Detector
 
     torch.manual_seed(0)
     net = LGrasp6DNet(384, local_tokens=True, anchor=True)
@@ -150,9 +150,9 @@ SHIPPED = REPO / "checkpoints" / "lgrasp6d-minilm.pt"
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="the shipped checkpoint is not in this checkout")
 def test_naming_the_look_alike_as_a_negative_moves_grasps_off_it():
     """Demo scene synth-0-000010 holds a small and a large grey bottle: "not the large one" must help."""
-    from app.scene_sources import open_source
-    from model.detector import Detector
-    from model.metrics import grasp_landing
+    from app.clouds.scene_sources import open_source
+    from model.sampling.detector import Detector
+    from model.evaluation.metrics import grasp_landing
 
     det = Detector.from_checkpoint(SHIPPED, device="cpu")
     scene = open_source(REPO / "scenes").load("synth-0-000010")

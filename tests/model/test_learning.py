@@ -4,14 +4,14 @@ from pathlib import Path
 
 import torch
 
-from model.checkpoint import load_checkpoint
-from model.diffusion import Schedule, sample
-from model.ga6d_io import Dataset
-from model.grasp import poses_to_vectors
-from model.metrics import coverage_rate
-from model.network import LGrasp6DNet
-from model.text_encoder import get_text_encoder
-from model.train import TrainConfig, train
+from model.io.checkpoint import load_checkpoint
+from model.sampling.diffusion import Schedule, sample
+from model.io.ga6d_io import Dataset
+from model.geometry.grasp import poses_to_vectors
+from model.evaluation.metrics import coverage_rate
+from model.network.network import LGrasp6DNet
+from model.network.text_encoder import get_text_encoder
+from model.training.train import TrainConfig, train
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
@@ -58,8 +58,8 @@ def test_a_few_hundred_steps_on_one_scene_cover_the_prompted_object(tmp_path):
 def test_the_segmentation_head_learns_the_named_objects_masks(tmp_path):
     """A few hundred steps of the dense segmentation loss on two demo scenes: the head's mask of each
     named object beats chance (every point, IoU = the object's share of the cloud) by a wide margin."""
-    from model.detector import Detector
-    from model.metrics import mask_iou
+    from model.sampling.detector import Detector
+    from model.evaluation.metrics import mask_iou
 
     torch.manual_seed(0)
     cfg = TrainConfig(data=str(SCENES), out=str(tmp_path), max_steps=500, batch_scenes=4, grasps_per_scene=8,

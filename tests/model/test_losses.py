@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from model.losses import training_loss
-from model.network import LGrasp6DNet
+from model.training.losses import training_loss
+from model.network.network import LGrasp6DNet
 
 
 
@@ -94,7 +94,7 @@ def test_training_drops_the_prompt_at_p(small, monkeypatch):
 def test_the_negative_branch_learns_the_other_objects_grasps_through_the_negative_head(small):
     """Its noise loss is the denoiser's error on other objects' grasps under t~, with the gradient in negative_net;
     rows without another object add nothing; grounding rewards attention on the other objects' tokens."""
-    from model.losses import NegativeTargets
+    from model.training.losses import NegativeTargets
 
     _, _, s = small
     torch.manual_seed(2)

@@ -5,9 +5,9 @@ import pytest
 from trimesh.ray.ray_triangle import RayMeshIntersector
 
 from model.errors import InputError
-from model.grasp import poses_to_vectors
-from model.gripper import gripper_prisms
-from model.metrics import collision_free_rate, confusion_rate, coverage_rate, earth_movers_distance, target_rate
+from model.geometry.grasp import poses_to_vectors
+from model.geometry.gripper import gripper_prisms
+from model.evaluation.metrics import collision_free_rate, confusion_rate, coverage_rate, earth_movers_distance, target_rate
 
 
 @pytest.fixture(scope="module")
@@ -118,8 +118,8 @@ def test_empty_and_nan_inputs_raise():
 
 
 def test_a_canonical_copy_of_real_labels_is_fully_covered_twin_aware(sample_grasps):
-    from model.grasp import canonical_poses
-    from model.metrics import coverage_rate_twin, earth_movers_distance_twin
+    from model.geometry.grasp import canonical_poses
+    from model.evaluation.metrics import coverage_rate_twin, earth_movers_distance_twin
 
     some_flipped = 0
     for _, poses, widths in sample_grasps[:12]:
@@ -133,8 +133,8 @@ def test_a_canonical_copy_of_real_labels_is_fully_covered_twin_aware(sample_gras
 
 
 def test_twin_distance_by_hand():
-    from model.grasp import twin_poses
-    from model.metrics import twin_distances
+    from model.geometry.grasp import twin_poses
+    from model.evaluation.metrics import twin_distances
 
     pose = np.eye(4)
     pose[:3, 3] = [0.05, -0.02, 0.6]
@@ -148,7 +148,7 @@ def test_twin_distance_by_hand():
 
 
 def test_success_and_collision_breakdown_on_hand_placed_grippers():
-    from model.metrics import collision_breakdown, grasp_success, success_rate
+    from model.evaluation.metrics import collision_breakdown, grasp_success, success_rate
 
     # a 2 cm cube of points (object 0) at 0.6 m, another cube (object 1) 0.3 m to the side, a table plane below
     g = np.linspace(-0.01, 0.01, 5)
@@ -175,7 +175,7 @@ def test_success_and_collision_breakdown_on_hand_placed_grippers():
 
 
 def test_mask_iou():
-    from model.metrics import mask_iou
+    from model.evaluation.metrics import mask_iou
 
     a = np.array([1, 1, 0, 0, 1], bool)
     assert mask_iou(a, a) == 1.0

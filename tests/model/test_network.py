@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from model.errors import InputError
-from model.network import LGrasp6DNet, SinusoidalTimeEmbedding
-from model.reference_ops import predict_noise_reference
+from model.network.network import LGrasp6DNet, SinusoidalTimeEmbedding
+from model.network.reference_ops import predict_noise_reference
 
 NOTES = Path(__file__).resolve().parents[3] / "shared" / "notes" / "reference-state-dict.txt"
 
@@ -121,8 +121,8 @@ def test_local_tokens_start_as_the_same_network_and_then_change_the_tokens():
 
 def test_an_anchored_network_without_residual_samples_the_gaussian_prior_around_the_attended_token():
     """With final_net at zero the centre noise is the exact predictor of N(p, s^2): DDPM must sample it."""
-    from model.diffusion import Schedule, sample
-    from model.network import ANCHOR_SPREAD
+    from model.sampling.diffusion import Schedule, sample
+    from model.network.network import ANCHOR_SPREAD
 
     torch.manual_seed(0)
     schedule = Schedule.linear(200)
@@ -154,7 +154,7 @@ def test_anchor_needs_local_tokens_and_a_schedule():
 
 def _segmenting(dim: int = 32) -> tuple[LGrasp6DNet, object]:
     """A segmenting network with its residual at zero over 2 tokens and 4 fine centroids (2 per token)."""
-    from model.diffusion import Schedule
+    from model.sampling.diffusion import Schedule
 
     torch.manual_seed(0)
     net = LGrasp6DNet(dim, local_tokens=True, anchor="mean", segment=True).eval()

@@ -11,10 +11,10 @@ from PIL import Image
 
 from app import cli
 from app.commands.analyze_npg import PANEL_PX, draw_figure, figure_size_px
-from model.detector import Detector
+from model.sampling.detector import Detector
 from model.errors import LGrasp6DError
-from model.ga6d_io import Dataset
-from model.npg_analysis import SETTINGS, embed_tsne, format_counts, landing_counts, sample_npg_sets
+from model.io.ga6d_io import Dataset
+from model.evaluation.npg_analysis import SETTINGS, embed_tsne, format_counts, landing_counts, sample_npg_sets
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"
@@ -23,7 +23,7 @@ N = 20
 
 
 def _count_landings_by_hand(points, masks, target, poses, widths):
-    """The landing counts from the gripper's closing box alone, one grasp at a time (no model.gripper/metrics code).
+    """The landing counts from the gripper's closing box alone, one grasp at a time (no model.geometry.gripper/metrics code).
 
     The box between the fingers in the grasp frame: |x| < 0.071 * width / 0.140, |y| < 0.01, 0.1155 < z < 0.196.
     """

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from model.errors import DatasetError
-from model.npy import dumps_npy, loads_npy
+from model.io.npy import dumps_npy, loads_npy
 
 
 def test_round_trip_is_byte_identical_on_real_files(samples_root):

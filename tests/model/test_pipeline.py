@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model.detector import Detector
+from model.sampling.detector import Detector
 from model.errors import InputError
-from model.ga6d_io import Dataset
-from model.grasp import MAX_WIDTH
-from model.gripper import points_in_closing_volume, points_in_gripper
-from model.pipeline import REPAIR_MOVES, DetectRequest, Move, Pipeline, apply_move, check, deliver_order, repair, support
+from model.io.ga6d_io import Dataset
+from model.geometry.grasp import MAX_WIDTH
+from model.geometry.gripper import points_in_closing_volume, points_in_gripper
+from model.sampling.pipeline import REPAIR_MOVES, DetectRequest, Move, Pipeline, apply_move, check, deliver_order, repair, support
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 SCENE = "synth-0-000000"
@@ -83,7 +83,7 @@ def test_a_grasp_buried_in_the_table_is_never_delivered_as_passing(scene):
 def test_support_is_twin_aware():
     v = np.zeros((3, 7))
     v[:, 6] = -0.3
-    from model.grasp import twin_vectors
+    from model.geometry.grasp import twin_vectors
 
     v[1] = twin_vectors(v[:1])[0]  # the same physical grasp, the other pose
     v[2, 3] = 5.0
@@ -92,11 +92,11 @@ def test_support_is_twin_aware():
 
 def _trimesh_collides(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
     """Whether each grasp's marker holds a scene point, by trimesh's ray test on each of its convex prisms (a point
-    inside an odd number of prisms is inside the marker, the reference rule): independent of ``model.gripper``'s own
+    inside an odd number of prisms is inside the marker, the reference rule): independent of ``model.geometry.gripper``'s own
     plane tests, which ``check`` and ``points_in_gripper`` share."""
     from trimesh.ray.ray_triangle import RayMeshIntersector
 
-    from model.gripper import gripper_prisms
+    from model.geometry.gripper import gripper_prisms
 
     out = np.zeros(len(widths), bool)
     for k, (pose, width) in enumerate(zip(poses, widths)):

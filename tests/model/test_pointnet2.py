@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from model.errors import InputError
-from model.pointnet2 import (
+from model.network.pointnet2 import (
     PointNet2Encoder,
     _ball_query_blocked,
     _ball_query_dense,
@@ -19,7 +19,7 @@ from model.pointnet2 import (
     ball_query,
     farthest_point_sample,
 )
-from model.reference_ops import ball_query_reference, encode_reference
+from model.network.reference_ops import ball_query_reference, encode_reference
 
 NOTES = Path(__file__).resolve().parents[3] / "shared" / "notes" / "reference-state-dict.txt"
 

@@ -1,10 +1,10 @@
 from pathlib import Path
 
 from app.cli import main
-from model.checkpoint import save_checkpoint
-from model.guidance import guidance_form
-from model.network import LGrasp6DNet
-from model.report_tables import markdown, runs
+from model.io.checkpoint import save_checkpoint
+from model.sampling.guidance import guidance_form
+from model.network.network import LGrasp6DNet
+from model.evaluation.report_tables import markdown, runs
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 

@@ -4,7 +4,7 @@ import pickle
 import numpy as np
 import pytest
 
-from model import safe_pickle
+from model.io import safe_pickle
 from model.errors import DatasetError, UnsafePickleError
 
 

@@ -3,7 +3,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from model.se3 import exp_se3, log_se3
+from model.geometry.se3 import exp_se3, log_se3
 
 
 def test_round_trip_on_real_poses(sample_grasps):

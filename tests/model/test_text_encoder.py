@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from model.errors import InputError, LGrasp6DError
-from model.text_encoder import CachedTextEncoder, TextEncoder, get_text_encoder
+from model.network.text_encoder import CachedTextEncoder, TextEncoder, get_text_encoder
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,8 @@
 import numpy as np
 import torch
 
-from model.network import LGrasp6DNet
-from model.token_cache import TokenCache, encoder_key
+from model.network.network import LGrasp6DNet
+from model.training.token_cache import TokenCache, encoder_key
 
 
 def test_cache_returns_what_was_put_only_for_the_same_points(tmp_path):

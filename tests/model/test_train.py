@@ -2,9 +2,9 @@ import json
 
 import pytest
 
-from model.checkpoint import load_checkpoint
+from model.io.checkpoint import load_checkpoint
 from model.errors import LGrasp6DError
-from model.train import TrainConfig, train
+from model.training.train import TrainConfig, train
 
 SCENES = pytest.importorskip("pathlib").Path(__file__).resolve().parents[2] / "scenes"
 
@@ -40,7 +40,7 @@ def test_local_tokens_run_starts_from_a_checkpoint_and_loads_in_the_detector(tmp
 
     import torch
 
-    from model.detector import Detector
+    from model.sampling.detector import Detector
 
     base = train(_cfg(tmp_path / "base", 1), progress=False)
     cfg = dataclasses.replace(_cfg(tmp_path / "local", 1), local_tokens=True, freeze_encoder=True, token_views=1,
@@ -56,7 +56,7 @@ def test_local_tokens_run_starts_from_a_checkpoint_and_loads_in_the_detector(tmp
     without = Detector.from_checkpoint(base)  # same weights without the module: the same grasps
     import numpy as np
 
-    from model.ga6d_io import Dataset
+    from model.io.ga6d_io import Dataset
 
     data = Dataset(str(SCENES))
     points = data.load_points(data.scene_ids()[0])
@@ -68,7 +68,7 @@ def test_local_tokens_run_starts_from_a_checkpoint_and_loads_in_the_detector(tmp
 def test_init_from_a_checkpoint_of_another_width_is_a_clear_error(tmp_path):
     import dataclasses
 
-    from model.checkpoint import save_checkpoint
+    from model.io.checkpoint import save_checkpoint
 
     bad = save_checkpoint(tmp_path / "bad.pt", {}, {"dim": 512}, "minilm")
     with pytest.raises(LGrasp6DError, match="width 512"):
@@ -95,10 +95,10 @@ def test_token_targets_mark_the_tokens_whose_centroid_is_a_point_of_the_prompted
     import numpy as np
     import torch
 
-    from model.ga6d_io import Dataset
-    from model.network import LGrasp6DNet
-    from model.train import _frozen_tokens, _token_targets
-    from model.train_data import PairDataset
+    from model.io.ga6d_io import Dataset
+    from model.network.network import LGrasp6DNet
+    from model.training.train import _frozen_tokens, _token_targets
+    from model.training.train_data import PairDataset
 
     pairs = PairDataset(Dataset(str(SCENES)), "all", max_scenes=1)
     net = LGrasp6DNet(384, local_tokens=True)
@@ -120,7 +120,7 @@ def test_token_cache_serves_a_second_run_the_same_encodings(tmp_path, monkeypatc
 
     import torch
 
-    from model import train as train_module
+    from model.training import train as train_module
 
     cfg = dataclasses.replace(_cfg(tmp_path / "a", 1), freeze_encoder=True, token_views=2, local_tokens=True,
                               token_cache=str(tmp_path / "cache"))

@@ -3,8 +3,8 @@ import pytest
 import torch
 
 from model.errors import LGrasp6DError
-from model.ga6d_io import Dataset, Grasps, Scene, write_scene
-from model.train_data import PairDataset, split_ids
+from model.io.ga6d_io import Dataset, Grasps, Scene, write_scene
+from model.training.train_data import PairDataset, split_ids
 
 
 def test_split_is_sorted_80_20():

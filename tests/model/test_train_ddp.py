@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from model.checkpoint import load_checkpoint
+from model.io.checkpoint import load_checkpoint
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"

@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from app.api.service import ServiceState, create_app
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA
 from app.ik.robot import load_robot
-from app.scene_sources import open_source
-from model.detector import Detector
+from app.clouds.scene_sources import open_source
+from model.sampling.detector import Detector
 
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLES = int(os.environ.get("LGRASP6D_FUZZ_EXAMPLES", "60"))

@@ -18,12 +18,12 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from annotate.ga2d_io import GA2DDataset
+from annotate.lift.ga2d_io import GA2DDataset
 from app.api.captures import depth_capture, points_capture
-from app.scene_sources import CloudFolderSource, RGBDSource
-from model.checkpoint import load_checkpoint
+from app.clouds.scene_sources import CloudFolderSource, RGBDSource
+from model.io.checkpoint import load_checkpoint
 from model.errors import LGrasp6DError
-from model.ga6d_io import Dataset
+from model.io.ga6d_io import Dataset
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 
 REVIEWER = r"""
 import sys
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 store = ReviewStore(sys.argv[1])
 start, stop = int(sys.argv[2]), int(sys.argv[3])
 for k in range(start, stop):
@@ -68,7 +68,7 @@ def test_training_resumes_from_the_last_complete_checkpoint(tmp_path):
     proc = subprocess.Popen(cmd(400), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     deadline = time.monotonic() + 240
     ckpt = run / "last.pt"
-    from model.checkpoint import load_checkpoint
+    from model.io.checkpoint import load_checkpoint
 
     while time.monotonic() < deadline and proc.poll() is None:
         if ckpt.is_file():

@@ -38,8 +38,8 @@ from schemathesis.generation import GenerationMode  # noqa: E402
 from app.api.service import ServiceState, create_app  # noqa: E402
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA  # noqa: E402
 from app.ik.robot import load_robot  # noqa: E402
-from app.scene_sources import open_source  # noqa: E402
-from model.detector import Detector  # noqa: E402
+from app.clouds.scene_sources import open_source  # noqa: E402
+from model.sampling.detector import Detector  # noqa: E402
 
 EXAMPLES = int(os.environ.get("LGRASP6D_SCHEMATHESIS_EXAMPLES", "25"))
 CHEAP = {"n": 4, "steps": 2, "oversample": 2}
@@ -49,7 +49,7 @@ CHEAP = {"n": 4, "steps": 2, "oversample": 2}
 def api_schema(ckpt, synth_root, tmp_path_factory):
     """The service on lifted synthetic scenes with their review store and the tiny model, as schemathesis sees it."""
     from annotate.lift_job import lift_dataset
-    from annotate.review_store import ReviewStore
+    from annotate.review.review_store import ReviewStore
 
     out = tmp_path_factory.mktemp("schemathesis-lifted")
     lift_dataset(synth_root, out, progress=False)

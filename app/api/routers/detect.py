@@ -15,8 +15,8 @@ from app.api.schemas import DetectParams, DetectResponse, error_responses
 from app.api.state import ServiceState
 from app.prompt_match import match_prompt
 from model.errors import InputError
-from model.metrics import grasp_landing
-from model.pipeline import Delivery, DetectRequest
+from model.evaluation.metrics import grasp_landing
+from model.sampling.pipeline import Delivery, DetectRequest
 
 router = APIRouter(tags=["detect"])
 GRASP_KEYS = ("rank", "pose", "width", "collision", "held_points", "passed", "score", "evaluator", "repair", "reason", "support")

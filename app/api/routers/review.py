@@ -7,9 +7,9 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query
 
-from annotate.export import export_reviewed
-from annotate.review_queue import review_queue, store_errors_left
-from annotate.review_store import ACCEPTED, REJECTED, ReviewConflict, ReviewError
+from annotate.review.export import export_reviewed
+from annotate.review.review_queue import review_queue, store_errors_left
+from annotate.review.review_store import ACCEPTED, REJECTED, ReviewConflict, ReviewError
 from app.api.deps import State, review_store
 from app.api.schemas import ExportRequest, ReviewDecision, error_responses
 from model.errors import InputError, LGrasp6DError

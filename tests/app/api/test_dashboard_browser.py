@@ -7,10 +7,10 @@ import numpy as np
 from PIL import Image
 
 from annotate.lift_job import lift_dataset
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 from app.api.server import BackgroundServer
 from app.api.service import ServiceState
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 
 
 def test_dashboard_shows_progress_and_exports(synth_root, tmp_path, chromium):

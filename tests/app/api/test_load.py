@@ -16,8 +16,8 @@ from fastapi.testclient import TestClient
 from benchmarks.load_test import run_load
 from app.api.server import BackgroundServer
 from app.api.service import ServiceState, create_app
-from app.scene_sources import open_source
-from model.detector import Detector
+from app.clouds.scene_sources import open_source
+from model.sampling.detector import Detector
 
 REPO = Path(__file__).resolve().parents[3]
 SCENE, PROMPT = "synth-0-000000", "Grasp the red box"

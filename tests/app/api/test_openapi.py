@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from app.api.service import ServiceState, create_app
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 
 REPO = Path(__file__).resolve().parents[3]
 BEFORE = Path(__file__).with_name("openapi_before.json")

@@ -10,13 +10,13 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from annotate.lift_job import lift_dataset
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 from app.api.server import read_token
 from app.api.service import ServiceState, create_app
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA
 from app.ik.robot import load_robot
-from app.scene_sources import open_source
-from model.detector import Detector
+from app.clouds.scene_sources import open_source
+from model.sampling.detector import Detector
 from model.errors import InputError
 
 REPO = Path(__file__).resolve().parents[3]
@@ -243,7 +243,7 @@ def test_review_and_export_endpoints(review_client):
 
 
 def test_the_review_queue_endpoint_is_the_cli_queue(review_client):
-    from annotate.review_queue import review_queue
+    from annotate.review.review_queue import review_queue
 
     c, out = review_client
     body = c.get("/review/queue", params={"limit": 5}).json()

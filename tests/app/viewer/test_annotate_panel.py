@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import viser
 
-from annotate.doubt_features import grasp_centres
+from annotate.doubt.doubt_features import grasp_centres
 from annotate.lift_job import lift_dataset
-from annotate.review_store import ReviewStore
+from annotate.review.review_store import ReviewStore
 from app.cli import main
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 from app.viewer.session import CAMERA_TO_WORLD
-from app.viewer.annotate_panel import ALL_SCENES, BY_INDEX, THIS_SCENE
+from app.viewer.panels.annotate_panel import ALL_SCENES, BY_INDEX, THIS_SCENE
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 from app.viewer.main import Viewer
 from app.viewer.result import DetectSettings
-from model.detector import Detector
+from model.sampling.detector import Detector
 
 REPO = Path(__file__).resolve().parents[3]
 

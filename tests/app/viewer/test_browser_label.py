@@ -17,9 +17,9 @@ import numpy as np
 import viser.transforms as vtf
 from PIL import Image
 
-from annotate.labels import load_labels, read_manifest
-from app.scene_sources import open_source
-from app.viewer.label_panel import WORLD_R
+from annotate.labels.labels import load_labels, read_manifest
+from app.clouds.scene_sources import open_source
+from app.viewer.panels.label_panel import WORLD_R
 from app.viewer.main import Viewer
 
 DRAG = ((380, 230), (700, 480))  # page pixels: left of the docked panel, below the software-rendering notice

@@ -10,8 +10,8 @@ import statistics
 import time
 from pathlib import Path
 
-from annotate.review_store import ReviewStore
-from app.scene_sources import open_source
+from annotate.review.review_store import ReviewStore
+from app.clouds.scene_sources import open_source
 from app.viewer.main import Viewer
 
 KEYS = {"A": ("a", "KeyA", 65), "R": ("r", "KeyR", 82), "N": ("n", "KeyN", 78), "P": ("p", "KeyP", 80), "U": ("u", "KeyU", 85)}

@@ -16,14 +16,14 @@ import pytest
 import viser
 from websockets.sync.client import connect
 
-from annotate.labels import load_labels, project, read_manifest, select_in_image_box
-from app.scene_sources import open_source
-from app.viewer.label_panel import ADD, NEW, REMOVE
+from annotate.labels.labels import load_labels, project, read_manifest, select_in_image_box
+from app.clouds.scene_sources import open_source
+from app.viewer.panels.label_panel import ADD, NEW, REMOVE
 from app.viewer.main import SAME_FOLDER, Viewer, build_parser, labels_root
 from app.viewer.session import CAMERA_TO_WORLD_WXYZ, ViewerSession
 from app.viewer.tab import ViewerTab
 from model.errors import LGrasp6DError
-from model.ga6d_io import Dataset
+from model.io.ga6d_io import Dataset
 
 REPO = Path(__file__).resolve().parents[3]
 SCENE = "synth-0-000001"

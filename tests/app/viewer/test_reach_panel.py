@@ -8,12 +8,12 @@ import viser
 
 from app.ik.base_pose import DEFAULT_T_BASE_CAMERA
 from app.ik.robot import load_robot
-from app.scene_sources import open_source
-from app.viewer.reach_panel import REACHABLE, UNREACHABLE
+from app.clouds.scene_sources import open_source
+from app.viewer.panels.reach_panel import REACHABLE, UNREACHABLE
 from app.viewer.result import DetectSettings
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
-from model.detector import Detector
+from model.sampling.detector import Detector
 
 REPO = Path(__file__).resolve().parents[3]
 

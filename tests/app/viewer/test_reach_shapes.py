@@ -8,8 +8,8 @@ import viser
 
 from app.ik.reachability import Reach
 from app.ik.robot import load_robot
-from app.scene_sources import open_source
-from app.viewer.reach_panel import BASE_NODE, ReachPanel, ShapeArm
+from app.clouds.scene_sources import open_source
+from app.viewer.panels.reach_panel import BASE_NODE, ReachPanel, ShapeArm
 from app.viewer.session import ViewerSession
 
 REPO = Path(__file__).resolve().parents[3]

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import viser
 
-from app.scene_sources import open_source
+from app.clouds.scene_sources import open_source
 from app.viewer.result import DetectSettings
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
-from model.detector import Detector
+from model.sampling.detector import Detector
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -98,7 +98,7 @@ def test_compare_draws_both_sets(tab):
 @pytest.fixture
 def denoiser_calls(monkeypatch):
     """The batch size of every call to the denoiser (one per sampler step), and an event set by the first."""
-    from model.network import LGrasp6DNet
+    from model.network.network import LGrasp6DNet
 
     calls: list[int] = []
     started = threading.Event()
@@ -255,8 +255,8 @@ def test_the_guidance_form_dropdown_resamples_with_the_forms_own_scales(tab, det
 def test_a_segmenting_checkpoint_shows_its_segmentation(server, tmp_path):
     import torch
 
-    from model.checkpoint import save_checkpoint
-    from model.network import LGrasp6DNet
+    from model.io.checkpoint import save_checkpoint
+    from model.network.network import LGrasp6DNet
 
     torch.manual_seed(0)
     cfg = {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized", "anchor": "mixture", "local_tokens": True,

@@ -1,0 +1,493 @@
+"""Object labels on any point cloud: select points (:func:`select_in_rect`: a browser camera's screen rectangle;
+:func:`select_in_image_box`: the dataset camera's image), refine a rough box to one object (:func:`grow_selection`),
+keep a :class:`LabelSet` with undo, and save it (:func:`save_labels`) as ``pc_mask/{scene}_{i}.npy`` (uint8 (N,)) and
+``grasp_prompt/{scene}.pkl`` (list[str]) plus the ``labels.json`` manifest (tool, who, when, each step).
+
+Saving a set. A scene's files share their folders with every other scene, so no single rename swaps
+them. A save, under an exclusive lock (``ROOT/.labels-journal/lock``): (1) finishes or discards an
+earlier interrupted save (recovery); (2) stages every new file in ``ROOT/.labels-journal/<token>/``
+(same file system, fsynced); (3) commits: writes ``<token>.commit`` atomically, the moves and the
+stale masks (indices at or past the new object count) to delete - the one commit point; (4) applies:
+deletes the stale masks, moves the masks in, then the prompts, then the manifest (``os.replace``),
+fsyncs the folders, removes the record and the stage. A kill before (3) leaves the old set untouched;
+a kill after it leaves a record that the next recovery completes (each step is idempotent: a move
+whose staged file is gone was done). :func:`save_labels`, :func:`load_labels` and
+:func:`recover_labels` recover first, so through this module a reader sees the old set or the new
+one. A reader that knows nothing of the journal (``model.io.ga6d_io.Dataset``) sees the old set until
+(4) starts and the new one once it ends; only a kill during (4) (a few renames) leaves it a mix until
+the next label operation on that root.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import re
+import shutil
+import tempfile
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any, Iterable, Literal, NamedTuple, Sequence
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from annotate.labels.cloud_stats import fit_plane
+from annotate.lift.lift_convention import FOV_DEG
+from model.io import safe_pickle
+from model.io.atomic import write_atomic
+from model.errors import InputError
+from model.io.dataset_files import MAX_FILE_BYTES
+from model.io.ga6d_io import check_scene_id, validate_mask, validate_prompts
+from model.io.npy import dumps_npy, loads_npy
+
+JOURNAL = ".labels-journal"
+MANIFEST = "labels.json"
+MANIFEST_FORMAT = "lgrasp6d-labels/1"
+GROW_RADIUS = 0.025  # m: the demo clouds (8192 points a tabletop) keep every object connected at this link length
+COLOUR_TOL = 0.05
+BRIGHTNESS_WEIGHT = 0.03
+Refine = Literal["grow", "clean", "none"]
+REFINES: tuple[str, ...] = ("grow", "clean", "none")
+PALETTE = np.array([[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 48], [145, 30, 180], [70, 240, 240],
+                    [240, 50, 230], [210, 245, 60], [250, 190, 212], [0, 128, 128], [170, 110, 40], [128, 0, 0]], np.uint8)
+
+
+class LabelError(InputError):
+    """A label edit or save that cannot be made (empty selection, unknown object, a zipped target folder)."""
+
+
+def _xyz(points: np.ndarray) -> np.ndarray:
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] < 3:
+        raise InputError(f"points must be (N, 3) or (N, 6), got shape {arr.shape}")
+    return arr[:, :3]
+
+
+# ------------------------------------------------------------------------------ selection
+def project(points_xyz: np.ndarray, T_world_camera: np.ndarray, fov: float, aspect: float) -> tuple[np.ndarray, np.ndarray]:
+    """Screen coordinates ``(N, 2)`` in 0..1 (OpenCV: x right, y down) of world points, and which are in front;
+    ``T_world_camera`` the camera's 4x4 pose (viser's ``wxyz``, ``position``), ``fov`` vertical (radians), ``aspect`` w/h."""
+    T = np.asarray(T_world_camera, dtype=np.float64)
+    cam = (_xyz(points_xyz) - T[:3, 3]) @ T[:3, :3]  # R^T (p - t), row by row
+    z, t = cam[:, 2], np.tan(fov / 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.stack([0.5 + 0.5 * cam[:, 0] / (z * t * aspect), 0.5 + 0.5 * cam[:, 1] / (z * t)], 1)
+    return uv, z > 1e-9
+
+
+def select_in_rect(points_xyz: np.ndarray, T_world_camera: np.ndarray, fov: float, aspect: float,
+                   screen_min: Sequence[float], screen_max: Sequence[float]) -> np.ndarray:
+    """Bool mask of the world points in front of the camera that project into the rectangle (hidden ones too)."""
+    uv, front = project(points_xyz, T_world_camera, fov, aspect)
+    lo, hi = np.minimum(screen_min, screen_max), np.maximum(screen_min, screen_max)
+    return front & np.all((uv >= lo) & (uv <= hi), axis=1)
+
+
+def select_in_image_box(points_xyz: np.ndarray, box: Sequence[float], fov_deg: float = FOV_DEG) -> np.ndarray:
+    """Points in the dataset camera's frame inside ``box = (u0, v0, u1, v1)`` (0..1) of its square image."""
+    return select_in_rect(points_xyz, np.eye(4), np.radians(fov_deg), 1.0, box[:2], box[2:])
+
+
+# ----------------------------------------------------------------------------- refinement
+class Plane(NamedTuple):
+    """The support surface: height ``normal . p + offset``, positive on the camera's side; ``tol`` its thickness."""
+
+    normal: np.ndarray
+    offset: float
+    tol: float
+
+
+def support_plane(points_xyz: np.ndarray, *, fit_tol: float = 0.01, min_fraction: float = 0.2, seed: int = 0) -> Plane | None:
+    """The dominant plane (the table) by :func:`annotate.labels.cloud_stats.fit_plane`, None when under ``min_fraction`` of the
+    points lie on it; camera frame (the sensor, at the origin, on its positive side); thickness max(4 mm, 4 robust σ
+    of the inliers)."""
+    xyz = _xyz(points_xyz)
+    xyz = xyz[np.isfinite(xyz).all(1)]
+    if len(xyz) < 3:
+        return None
+    try:
+        n, offset = fit_plane(xyz, fit_tol, np.random.default_rng(seed))
+    except InputError:  # all points on a line
+        return None
+    r = xyz @ n + offset
+    inliers = np.abs(r) < fit_tol
+    if inliers.sum() < min_fraction * len(xyz):
+        return None
+    r = r[inliers]
+    return Plane(n, float(offset), max(0.004, 4 * 1.4826 * float(np.median(np.abs(r - np.median(r))))))
+
+
+def _largest_part(xyz: np.ndarray, idx: np.ndarray, radius: float, feats: np.ndarray | None = None,
+                  colour_tol: float = COLOUR_TOL) -> np.ndarray:
+    """The largest connected part of points ``idx``: links shorter than ``radius`` (and of close colour, given ``feats``)."""
+    if len(idx) < 2:
+        return idx
+    pairs = cKDTree(xyz[idx]).query_pairs(radius, output_type="ndarray")
+    if feats is not None and len(pairs):
+        pairs = pairs[np.linalg.norm(feats[idx[pairs[:, 0]]] - feats[idx[pairs[:, 1]]], axis=1) < colour_tol]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx), len(idx)))
+    parts = connected_components(graph, directed=False)[1]
+    return idx[parts == np.bincount(parts).argmax()]
+
+
+def _usable(points: np.ndarray, mask: np.ndarray, plane: Plane | str | None) -> np.ndarray:
+    """The finite points of ``mask`` off the support plane (``"auto"``: fitted here; None: no plane)."""
+    plane = support_plane(points) if isinstance(plane, str) else plane
+    ok = np.asarray(mask, dtype=bool) & np.isfinite(points[:, :3]).all(1)
+    return ok & (_xyz(points) @ plane.normal + plane.offset > plane.tol) if plane is not None else ok
+
+
+def clean_selection(points: np.ndarray, mask: np.ndarray, *, radius: float = GROW_RADIUS,
+                    plane: Plane | Literal["auto"] | None = "auto") -> np.ndarray:
+    """Shrink a rough selection to one object: drop its points on the support plane, keep its largest connected part."""
+    points = np.asarray(points, dtype=np.float64)
+    out = np.zeros(len(points), dtype=bool)
+    out[_largest_part(points[:, :3], np.flatnonzero(_usable(points, mask, plane)), radius)] = True
+    return out
+
+
+def grow_selection(points: np.ndarray, seed_mask: np.ndarray, *, radius: float = GROW_RADIUS, colour_tol: float = COLOUR_TOL,
+                   max_points: int | None = None, plane: Plane | Literal["auto"] | None = "auto") -> np.ndarray:
+    """A rough seed (a box's points) -> one object's mask, over ``points`` ``(N, 6)`` (camera frame, rgb 0..1).
+
+    Criteria: (1) geometry: points on the support plane (the table, :func:`support_plane`) are never
+    taken; (2) the core: of the seed's other points, the largest part connected by links shorter
+    than ``radius`` between points of close colour (distance under ``colour_tol``) - the box's main
+    object without the table behind it or the edges of others; (3) growth: breadth-first from the
+    core over links shorter than ``radius``, taking points within ``colour_tol`` of the core's median
+    colour (the core's, not the neighbour's: no drift across a soft boundary). Colour: the chromaticity
+    rgb / (r+g+b), which shading leaves alone, and 0.03 x log brightness (black vs white, both grey),
+    compared by Euclidean distance. ``max_points`` caps the mask (the last layer is cut).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    xyz, brightness = points[:, :3], points[:, 3:6].sum(1, keepdims=True)
+    feats = np.concatenate([points[:, 3:6] / np.maximum(brightness, 1e-6), BRIGHTNESS_WEIGHT * np.log(np.maximum(brightness, 0.03))], 1)
+    allowed = _usable(points, np.ones(len(points), dtype=bool), plane)
+    mask = np.zeros(len(points), dtype=bool)
+    frontier = _largest_part(xyz, np.flatnonzero(allowed & np.asarray(seed_mask, dtype=bool)), radius, feats, colour_tol)
+    if len(frontier) == 0:
+        return mask
+    allowed &= np.linalg.norm(feats - np.median(feats[frontier], 0), axis=1) < colour_tol
+    limit = len(points) if max_points is None else int(max_points)
+    allowed_idx = np.flatnonzero(allowed)
+    tree = cKDTree(xyz[allowed_idx])
+    frontier = frontier[:limit]
+    while len(frontier):
+        mask[frontier] = True
+        near = tree.query_ball_point(xyz[frontier], radius)
+        cand = allowed_idx[np.unique(np.concatenate([np.asarray(n, dtype=np.intp) for n in near]))]
+        frontier = cand[~mask[cand]][: limit - int(mask.sum())]
+    return mask
+
+
+def refine_selection(points: np.ndarray, mask: np.ndarray, how: Refine = "grow", **kwargs: Any) -> np.ndarray:
+    """``"grow"`` (:func:`grow_selection`, keyword arguments passed on), ``"clean"`` (:func:`clean_selection`) or ``"none"``."""
+    if how not in REFINES:
+        raise InputError(f"refine must be one of {REFINES}, not {how!r}")
+    if how == "clean":
+        kwargs = {k: v for k, v in kwargs.items() if k in ("radius", "plane")}
+    return grow_selection(points, mask, **kwargs) if how == "grow" else clean_selection(points, mask, **kwargs) if how == "clean" \
+        else np.asarray(mask, dtype=bool).copy()
+
+
+# ------------------------------------------------------------------------------ the set
+class LabelSet:
+    """Objects over one cloud of ``n_points``: ``owner[p]`` is point p's object (-1: none), object i named ``prompts[i]``.
+
+    A point belongs to at most one object: :meth:`add` and :meth:`extend` take points from the
+    objects that had them (the later edit wins). Every edit can be undone (the last ``history``) and
+    is logged in :attr:`log` (op, object, points, and the caller's ``note``; the manifest keeps it).
+    """
+
+    def __init__(self, n_points: int, *, history: int = 200) -> None:
+        self._owner = np.full(int(n_points), -1, dtype=np.int32)
+        self._prompts: list[str] = []
+        self._history: deque = deque(maxlen=history)
+        self.log: list[dict] = []
+
+    @classmethod
+    def from_masks(cls, masks: Sequence[np.ndarray], prompts: Sequence[str] | None = None, n_points: int | None = None) -> LabelSet:
+        """Objects from masks, in order (a point in several stays with the last); missing prompts are ``""``."""
+        prompts = list(prompts or [])
+        out = cls(n_points if n_points is not None else (len(masks[0]) if len(masks) else 0))
+        for i in range(max(len(masks), len(prompts))):
+            if i < len(masks):
+                out._owner[out._mask(masks[i])] = i
+            out._prompts.append(str(prompts[i]) if i < len(prompts) else "")
+        return out
+
+    @property
+    def n_points(self) -> int:
+        return len(self._owner)
+
+    @property
+    def owner(self) -> np.ndarray:
+        return self._owner.copy()
+
+    @property
+    def prompts(self) -> list[str]:
+        return list(self._prompts)
+
+    def __len__(self) -> int:
+        return len(self._prompts)
+
+    def masks(self) -> list[np.ndarray]:
+        return [self._owner == i for i in range(len(self))]
+
+    def _mask(self, mask: np.ndarray) -> np.ndarray:
+        m = np.asarray(mask)
+        if m.shape != self._owner.shape:
+            raise LabelError(f"a selection over {m.shape} points on a cloud of {self.n_points}")
+        return m.astype(bool)
+
+    def _index(self, index: int) -> int:
+        if not isinstance(index, (int, np.integer)) or not 0 <= index < len(self):
+            raise LabelError(f"no object {index!r} (there are {len(self)})")
+        return int(index)
+
+    def _apply(self, owner: np.ndarray, prompts: list[str], op: str, index: int, points: int, note: dict | None) -> None:
+        changed = np.flatnonzero(owner != self._owner)
+        self._history.append((changed, self._owner[changed].copy(), list(self._prompts), len(self.log)))
+        self._owner, self._prompts = owner, prompts
+        self.log.append({"op": op, "object": index, "points": points, **(note or {})})
+
+    def add(self, mask: np.ndarray, prompt: str = "", *, note: dict | None = None) -> int:
+        """A new object of the selected points (taken from any object that had them); its index."""
+        m = self._mask(mask)
+        if not m.any():
+            raise LabelError("the selection holds no points")
+        owner = self._owner.copy()
+        owner[m] = len(self)
+        self._apply(owner, [*self._prompts, str(prompt)], "add", len(self), int(m.sum()), note)
+        return len(self) - 1
+
+    def extend(self, index: int, mask: np.ndarray, *, note: dict | None = None) -> int:
+        """Give the selected points to object ``index``; how many it gained."""
+        i = self._index(index)
+        return self._set(self._mask(mask), i, "extend", i, note)
+
+    def remove_points(self, index: int, mask: np.ndarray, *, note: dict | None = None) -> int:
+        """Take the selected points out of object ``index`` (they become unlabelled); how many."""
+        i = self._index(index)
+        return self._set(self._mask(mask) & (self._owner == i), -1, "remove", i, note)
+
+    def _set(self, m: np.ndarray, value: int, op: str, index: int, note: dict | None) -> int:
+        owner = self._owner.copy()
+        owner[m] = value
+        changed = int((owner != self._owner).sum())
+        self._apply(owner, list(self._prompts), op, index, changed, note)
+        return changed
+
+    def rename(self, index: int, prompt: str) -> None:
+        i = self._index(index)
+        prompts = [str(prompt) if k == i else p for k, p in enumerate(self._prompts)]
+        self._apply(self._owner.copy(), prompts, "rename", i, 0, {"prompt": str(prompt)})
+
+    def delete(self, index: int) -> None:
+        """Remove object ``index``; later objects move down one index."""
+        i = self._index(index)
+        owner = self._owner.copy()
+        gone = owner == i
+        owner[gone] = -1
+        owner[owner > i] -= 1
+        self._apply(owner, self._prompts[:i] + self._prompts[i + 1:], "delete", i, int(gone.sum()), None)
+
+    def undo(self) -> bool:
+        """Take back the last edit; False when there is none."""
+        if not self._history:
+            return False
+        changed, before, prompts, log_len = self._history.pop()
+        self._owner = self._owner.copy()
+        self._owner[changed] = before
+        self._prompts, self.log = prompts, self.log[:log_len]
+        return True
+
+    def colours(self, base: np.ndarray | None = None) -> np.ndarray:
+        """``(N, 3)`` uint8: each object's palette colour; unlabelled points ``base`` (rgb in 0..1) or grey."""
+        out = np.full((self.n_points, 3), 150, dtype=np.uint8) if base is None else (np.asarray(base) * 255).clip(0, 255).astype(np.uint8)
+        labelled = self._owner >= 0
+        out[labelled] = PALETTE[self._owner[labelled] % len(PALETTE)]
+        return out
+
+    def take(self, rows: np.ndarray) -> LabelSet:
+        """The labels of points ``rows`` (e.g. the shown subset of a file's cloud) as a new set: same objects, no history."""
+        out = LabelSet(len(rows))
+        out._owner, out._prompts, out.log = self._owner[np.asarray(rows)].copy(), list(self._prompts), list(self.log)
+        return out
+
+
+def spread_labels(shown: LabelSet, rows: np.ndarray, file_points: np.ndarray, *, max_distance: float = 0.02) -> LabelSet:
+    """Labels of shown points (``rows[j]``: shown point j's row in the file) -> labels over all the file's rows.
+
+    Shown rows keep their labels; every other finite row takes its nearest shown point's label when
+    that point is within ``max_distance`` (so a cropped, resampled cloud labels its whole file).
+    """
+    rows, xyz = np.asarray(rows, dtype=np.intp), _xyz(file_points)
+    out = shown.take(np.zeros(0, dtype=np.intp))
+    out._owner = np.full(len(xyz), -1, dtype=np.int32)
+    finite = np.flatnonzero(np.isfinite(xyz).all(1))
+    if len(rows):
+        dist, near = cKDTree(xyz[rows]).query(xyz[finite], distance_upper_bound=max_distance)
+        hit = np.isfinite(dist)
+        out._owner[finite[hit]] = shown.owner[near[hit]]
+    out._owner[rows] = shown.owner
+    return out
+
+
+def label_by_boxes(points: np.ndarray, boxes: Iterable[tuple[Sequence[float], str]], *, refine: Refine = "grow",
+                   fov_deg: float = FOV_DEG, **grow: Any) -> LabelSet:
+    """Label a cloud from a script: each ``(box, prompt)`` (``box = (u0, v0, u1, v1)`` in 0..1 of the dataset camera's
+    image) becomes an object, refined by ``refine`` (keywords go to :func:`grow_selection`); later boxes win."""
+    points = np.asarray(points, dtype=np.float64)
+    grow.setdefault("plane", support_plane(points) if refine != "none" else None)
+    out = LabelSet(len(points))
+    for box, prompt in boxes:
+        mask = refine_selection(points, select_in_image_box(points, box, fov_deg), refine, **grow)
+        out.add(mask, prompt, note={"tool": "image box", "box": [float(b) for b in box], "refine": refine})
+    return out
+
+
+# ------------------------------------------------------------------------------ files
+def _fault(step: str) -> None:
+    """Called between the file operations of a save (tests make it raise to stop a save at each step)."""
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def _locked(journal: Path):
+    fd = os.open(journal / "lock", os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)  # per open file, so it also keeps this process's threads apart
+        yield
+    finally:
+        os.close(fd)
+
+
+def _apply(root: Path, record: Path) -> None:
+    plan = json.loads(record.read_text())
+    for rel in plan["delete"]:
+        (root / rel).unlink(missing_ok=True)
+        _fault("delete")
+    for src, dst in plan["moves"]:
+        if (root / JOURNAL / src).exists():
+            os.replace(root / JOURNAL / src, root / dst)
+        _fault("move")
+    for folder in {(root / dst).parent for _, dst in plan["moves"]}:
+        _fsync_dir(folder)
+    record.unlink()
+    _fault("done")
+    shutil.rmtree(root / JOURNAL / record.stem, ignore_errors=True)
+
+
+def _recover(root: Path) -> None:
+    for record in sorted((root / JOURNAL).glob("*.commit")):
+        _apply(root, record)
+    for entry in (root / JOURNAL).iterdir():
+        if entry.is_dir():
+            shutil.rmtree(entry, ignore_errors=True)  # a stage that never committed
+        elif entry.name.endswith(".tmp"):
+            entry.unlink(missing_ok=True)
+
+
+def recover_labels(root: str | os.PathLike) -> None:
+    """Finish (or, when it never committed, discard) an interrupted save under ``root``."""
+    if (Path(root) / JOURNAL).is_dir():
+        with _locked(Path(root) / JOURNAL):
+            _recover(Path(root))
+
+
+def _read(path: Path) -> bytes:
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise LabelError(f"{path}: larger than any label file")
+    return path.read_bytes()
+
+
+def read_manifest(root: str | os.PathLike) -> dict:
+    """``ROOT/labels.json``: ``{"format": ..., "scenes": {scene: {tool, by, objects, steps, saved_at, ...}}}`` (empty if absent)."""
+    path = Path(root) / MANIFEST
+    if not path.is_file():
+        return {"format": MANIFEST_FORMAT, "scenes": {}}
+    try:
+        data = json.loads(_read(path))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        data = None
+    if not isinstance(data, dict) or not isinstance(data.get("scenes"), dict):
+        raise LabelError(f"{path}: not a labels manifest (JSON with a 'scenes' object)")
+    return data
+
+
+def load_labels(root: str | os.PathLike, scene_id: str, n_points: int) -> LabelSet:
+    """The saved objects of ``scene_id`` (masks ``0..``, prompts; a prompt without a mask is an empty object)."""
+    check_scene_id(scene_id)
+    recover_labels(root := Path(root))
+    prompts, path = [], root / "grasp_prompt" / f"{scene_id}.pkl"
+    if path.is_file():
+        prompts = validate_prompts(safe_pickle.loads(_read(path), str(path)), str(path))
+    masks: list[np.ndarray] = []
+    while (path := root / "pc_mask" / f"{scene_id}_{len(masks)}.npy").is_file() or len(masks) < len(prompts):
+        masks.append(validate_mask(loads_npy(_read(path), str(path)), str(path), n_points) if path.is_file()
+                     else np.zeros(n_points, dtype=bool))
+    out = LabelSet.from_masks(masks, prompts, n_points)
+    out.log = list(read_manifest(root)["scenes"].get(scene_id, {}).get("steps", []))
+    return out
+
+
+def save_labels(root: str | os.PathLike, scene_id: str, label_set: LabelSet, *, manifest_entry: dict | None = None) -> list[Path]:
+    """Write the scene's masks and prompts (and manifest entry) under ``root`` as one set; masks past the new count go.
+
+    The manifest is written when ``manifest_entry`` (tool, by, ...: the caller's) is given or
+    ``labels.json`` exists; the entry also gets the objects, the time and the steps (:attr:`LabelSet.log`).
+    """
+    check_scene_id(scene_id)
+    root, journal = Path(root), Path(root) / JOURNAL
+    for kind in ("pc_mask", "grasp_prompt"):
+        if (root / f"{kind}.zip").is_file() and not (root / kind).is_dir():
+            raise LabelError(f"{root} keeps {kind} in {kind}.zip: a {kind}/ folder beside it would hide it; save elsewhere")
+    for folder in (journal, root / "pc_mask", root / "grasp_prompt"):
+        folder.mkdir(parents=True, exist_ok=True)
+        if os.stat(folder).st_dev != os.stat(journal).st_dev:
+            raise LabelError(f"{folder} is on another file system than {journal}: its files cannot be renamed in")
+    masks, prompts = label_set.masks(), label_set.prompts
+    with _locked(journal):
+        _recover(root)
+        stage = Path(tempfile.mkdtemp(dir=journal, prefix=f"{time.time_ns():020d}-"))
+        try:
+            files = {f"pc_mask/{scene_id}_{i}.npy": dumps_npy(m.astype(np.uint8)) for i, m in enumerate(masks)}
+            files[f"grasp_prompt/{scene_id}.pkl"] = safe_pickle.dumps(prompts)
+            if manifest_entry is not None or (root / MANIFEST).is_file():
+                manifest = read_manifest(root)
+                entry = dict(manifest_entry if manifest_entry is not None else manifest["scenes"].get(scene_id, {}))
+                entry.update(n_points=label_set.n_points, saved_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                             objects=[{"prompt": p, "points": int(m.sum())} for p, m in zip(prompts, masks)],
+                             steps=label_set.log)
+                manifest["scenes"][scene_id] = entry
+                files[MANIFEST] = json.dumps(manifest, indent=1, sort_keys=True, default=lambda o: o.tolist()).encode()
+            moves = []
+            for k, (dst, data) in enumerate(files.items()):
+                write_atomic(stage / f"{k}", lambda fh, data=data: fh.write(data))
+                moves.append((f"{stage.name}/{k}", dst))
+                _fault("stage")
+            pattern = re.compile(rf"^{re.escape(scene_id)}_(\d+)\.npy$")
+            stale = sorted(f"pc_mask/{e.name}" for e in os.scandir(root / "pc_mask")
+                           if (m := pattern.match(e.name)) and int(m[1]) >= len(masks))
+        except Exception:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
+        write_atomic(journal / f"{stage.name}.commit", lambda fh: fh.write(json.dumps({"moves": moves, "delete": stale}).encode()))
+        _fsync_dir(journal)
+        _fault("commit")
+        _apply(root, journal / f"{stage.name}.commit")
+    return [root / dst for _, dst in moves]

@@ -1,0 +1,13 @@
+"""Reviewing labels: the review store, the doubt-ordered queue, its measurement and the export.
+
+Public names are re-exported lazily (``from annotate.review import X`` imports X's module on first use),
+so importing one module of the package does not import the others."""
+
+from model.exports import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "review_store": ('ReviewError', 'ReviewConflict', 'GraspReview', 'default_store_path', 'open_store', 'ReviewStore',),
+    "review_queue": ('QueueEntry', 'waiting', 'order', 'ErrorsLeft', 'store_errors_left', 'errors_left',),
+    "queue_measure": ('index_order', 'KindCounts', 'found_in_prefix', 'measure_orders', 'ExportSimulation', 'simulate_review',),
+    "export": ('ExportReport', 'export_reviewed',),
+})

@@ -1,0 +1,79 @@
+"""The review queue: the grasps still waiting for a person, most doubtful first, and the errors they may hold.
+
+A grasp waits when the filters passed it (``auto_ok``) and nobody decided it yet; what the
+filters rejected is already out of an export. The order is by doubt (:mod:`annotate.doubt.doubt`,
+highest first), ties by scene, object and index, so the viewer's Annotate panel and
+``lgrasp6d review --queue`` show the same queue. Doubt is P(label wrong), so the doubts of the
+waiting grasps add up to the errors expected among them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from annotate.review.review_store import AUTO_OK, GraspReview, ReviewStore
+
+ACCEPT_REST_BELOW = 0.01  # expected share of wrong labels under which "accept the rest of this object" is offered
+
+
+@dataclass(frozen=True)
+class QueueEntry:
+    """One waiting grasp; ``row`` is its source rectangle's row in ``grasp_label_positive/{scene}_{object}.pt``."""
+
+    scene: str
+    obj: int
+    idx: int
+    doubt: float
+    reasons: tuple[str, ...]
+
+    @property
+    def row(self) -> int:
+        return self.idx  # lifting keeps one grasp per rectangle row, in row order
+
+    def to_json(self) -> dict:
+        return {"scene": self.scene, "object": self.obj, "grasp": self.idx, "row": self.row,
+                "doubt": round(self.doubt, 6), "reasons": list(self.reasons)}
+
+
+def waiting(grasps: list[GraspReview]) -> list[GraspReview]:
+    """The grasps a person has yet to decide (filters passed them, nobody decided)."""
+    return [g for g in grasps if g.status == AUTO_OK]
+
+
+def order(grasps: list[GraspReview]) -> list[GraspReview]:
+    """``grasps`` most doubtful first (a grasp without a doubt score last), ties by scene, object, index."""
+    return sorted(grasps, key=lambda g: (-(g.doubt if g.doubt is not None else -1.0), g.scene, g.obj, g.idx))
+
+
+def review_queue(store: ReviewStore, scene: str | None = None, obj: int | None = None,
+                 limit: int | None = None) -> list[QueueEntry]:
+    """The waiting grasps of the store (or one scene, one object), most doubtful first."""
+    rows = store.waiting(scene, obj, None if limit is None else max(0, int(limit)))  # the same order as :func:`order`
+    return [QueueEntry(g.scene, g.obj, g.idx, float(g.doubt if g.doubt is not None else 0.0), g.reasons) for g in rows]
+
+
+@dataclass(frozen=True)
+class ErrorsLeft:
+    """The waiting grasps of some scope and the wrong labels expected among them."""
+
+    waiting: int
+    expected: float
+
+    @property
+    def share(self) -> float:
+        return self.expected / self.waiting if self.waiting else 0.0
+
+    @property
+    def accept_rest_ok(self) -> bool:
+        return self.waiting > 0 and self.share < ACCEPT_REST_BELOW
+
+
+def store_errors_left(store: ReviewStore, scene: str | None = None, obj: int | None = None) -> ErrorsLeft:
+    """:func:`errors_left` of everything waiting in the store (or one scene, one object), counted by SQLite."""
+    return ErrorsLeft(*store.expected_errors(scene, obj))
+
+
+def errors_left(grasps: list[GraspReview]) -> ErrorsLeft:
+    """Sum of the doubts of the waiting grasps among ``grasps`` (a grasp without a score counts as unknown: 0.5)."""
+    rest = waiting(grasps)
+    return ErrorsLeft(len(rest), float(sum(g.doubt if g.doubt is not None else 0.5 for g in rest)))

@@ -1,0 +1,276 @@
+"""Evaluation on a Grasp-Anything-6D folder: raw and delivered CR, EMD (reference and twin-aware), CFR, IT, target, confusion and success rates.
+
+A *pair* is prompt ``i`` of a scene that has a point cloud (prompt ``i`` names object ``i``). For
+each pair the detection pipeline (``model.sampling.pipeline``) returns ``n`` grasps (*delivered*) from
+its raw samples, whose first ``n`` are scored too (*raw*, the paper's protocol); each metric is computed when its inputs exist and
+skipped for that pair otherwise, and the averages say how many pairs each one used:
+
+* ``cr``, ``emd``, ``cr_twin``, ``emd_twin``: object ``i``'s ground-truth grasps (non-empty), in the 7-D space;
+* ``cfr``, ``it_s``: always (the scene points; seconds per pair, scene and text encoding included);
+* ``target_rate``, ``success_rate`` and the collision breakdown: object ``i``'s mask;
+* ``confusion_rate``: masks of every prompted object of the scene.
+
+Fine-grained subset (``fine_grained=True``): scenes with a same-category distractor, detected as
+two prompts of the scene whose final noun (last alphabetic word, lower-cased, a plural ``s``
+dropped) is the same — "the red apple" / "the green apple". Without a category label in the
+dataset this is the closest signal the prompts carry.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from model.sampling.detector import Detector
+from model.io.ga6d_io import Dataset, Grasps
+from model.geometry.grasp import poses_to_vectors
+from model.evaluation.metrics import (
+    collision_breakdown,
+    collision_free_rate,
+    confusion_rate,
+    mask_iou,
+    coverage_rate,
+    coverage_rate_twin,
+    earth_movers_distance,
+    earth_movers_distance_twin,
+    success_rate,
+    target_rate,
+)
+from model.sampling.pipeline import DetectRequest, Pipeline
+from model.io.splits import Split, split_ids
+
+METRICS = ("cr", "emd", "cr_twin", "emd_twin", "cfr", "it_s", "target_rate", "confusion_rate", "success_rate", "seg_iou")
+COLLISION_KEYS = ("any", "background", "target", "other", "stem", "bar", "fingers")
+SMALL_OBJECT_POINTS = 150  # an object with fewer points than this (1.8 % of 8192) is "small": markers, hammers, small balls
+_WORD = re.compile(r"[a-z]+")
+
+
+def final_noun(prompt: str) -> str | None:
+    """The prompt's last alphabetic word, lower-cased, without a plural ``s`` ("mugs" -> "mug")."""
+    words = _WORD.findall(prompt.lower())
+    if not words:
+        return None
+    word = words[-1]
+    return word[:-1] if len(word) > 3 and word.endswith("s") and not word.endswith("ss") else word
+
+
+def has_same_category_distractor(prompts: list[str]) -> bool:
+    """Two prompts of the scene share their final noun: a fine-grained scene."""
+    nouns = [final_noun(p) for p in prompts]
+    nouns = [x for x in nouns if x]
+    return len(nouns) != len(set(nouns))
+
+
+@dataclass(frozen=True)
+class EvalPair:
+    """Prompt ``obj`` of scene ``scene_id``."""
+
+    scene_id: str
+    obj: int
+    prompt: str
+
+
+def eval_pairs(dataset: Dataset, split: Split = "test", *, fine_grained: bool = False, max_pairs: int | None = None) -> tuple[list[EvalPair], dict[str, int]]:
+    """The split's scene-prompt pairs in scene-name order, and counts of the scenes skipped and why."""
+    pairs: list[EvalPair] = []
+    skipped = {"no_point_cloud": 0, "no_prompts": 0, "not_fine_grained": 0}
+    for sid in split_ids(dataset.scene_ids(), split):
+        files = dataset.files(sid)
+        if files.pc is None:
+            skipped["no_point_cloud"] += 1
+            continue
+        prompts = dataset.load_prompts(sid) if files.prompts is not None else None
+        if not prompts:
+            skipped["no_prompts"] += 1
+            continue
+        if fine_grained and not has_same_category_distractor(prompts):
+            skipped["not_fine_grained"] += 1
+            continue
+        pairs.extend(EvalPair(sid, i, p) for i, p in enumerate(prompts) if p.strip())
+    if max_pairs is not None:
+        pairs = pairs[: max(0, max_pairs)]
+    return pairs, skipped
+
+
+@dataclass
+class EvalResult:
+    """Delivered and raw metric means over the pairs that had their inputs (None when none had), and those counts.
+
+    *Delivered*: the grasps the pipeline returns (checked, repaired, ranked without ground truth).
+    *Raw*: the first ``n`` samples as drawn, the paper's protocol.
+    """
+
+    metrics: dict[str, float | None]
+    pairs: int
+    pairs_per_metric: dict[str, int]
+    skipped_scenes: dict[str, int] = field(default_factory=dict)
+    per_pair: list[dict[str, Any]] = field(default_factory=list)
+    raw: dict[str, float | None] = field(default_factory=dict)
+    collisions: dict[str, float] = field(default_factory=dict)
+    raw_collisions: dict[str, float] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def by_size(self) -> dict[str, dict[str, float | int | None]]:
+        """Target rate and grasp success, delivered and raw, of small objects (mask under
+        :data:`SMALL_OBJECT_POINTS` points) and of the others: where thin and small objects fall behind."""
+        out = {}
+        for name, small in (("small", True), ("large", False)):
+            rows = [r for r in self.per_pair if "mask_points" in r and (r["mask_points"] < SMALL_OBJECT_POINTS) == small]
+            cell: dict[str, float | int | None] = {"pairs": len(rows)}
+            for key in ("target_rate", "success_rate"):
+                cell[key] = float(np.mean([r[key] for r in rows])) if rows else None
+                cell[f"raw_{key}"] = float(np.mean([r["raw"][key] for r in rows])) if rows else None
+            out[name] = cell
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``--json`` object: delivered metrics at the top level, the raw ones under ``"raw"`` (same keys)."""
+        return {**self.metrics, "collisions": dict(self.collisions),
+                "raw": {**self.raw, "collisions": dict(self.raw_collisions)},
+                "pairs": self.pairs, "pairs_per_metric": dict(self.pairs_per_metric),
+                "skipped_scenes": dict(self.skipped_scenes), "by_size": self.by_size(), **self.settings}
+
+
+def detection_metrics(
+    points: np.ndarray,
+    poses: np.ndarray,
+    widths: np.ndarray,
+    vectors: np.ndarray,
+    *,
+    gt: Grasps | None = None,
+    masks: dict[int, np.ndarray] | None = None,
+    target: int | None = None,
+    n_objects: int | None = None,
+    it_s: float | None = None,
+) -> dict[str, Any]:
+    """The metrics (keys of :data:`METRICS`) whose inputs exist for one detection of object ``target``.
+
+    CFR always; CR and EMD (reference and twin-aware) with ground truth ``gt``; target rate,
+    grasp success and the collision breakdown (``"collisions"``) with the target's mask;
+    confusion rate when ``masks`` holds every one of the scene's ``n_objects`` objects.
+    """
+    out: dict[str, Any] = {} if it_s is None else {"it_s": it_s}
+    out["cfr"] = collision_free_rate(points, poses, widths)
+    if gt is not None and len(gt.widths):
+        truth = poses_to_vectors(gt.poses, gt.widths)
+        out["cr"] = coverage_rate(truth, vectors)
+        out["emd"] = earth_movers_distance(truth, vectors)
+        out["cr_twin"] = coverage_rate_twin(truth, vectors)
+        out["emd_twin"] = earth_movers_distance_twin(truth, vectors)
+    masks = masks or {}
+    if target is not None and target in masks:
+        out["target_rate"] = target_rate(points, masks[target], poses, widths)
+        out["success_rate"] = success_rate(points, masks, target, poses, widths)
+        out["collisions"] = collision_breakdown(points, masks, target, poses, widths)
+        if n_objects is not None and all(j in masks for j in range(n_objects)):
+            stacked = np.stack([masks[j] for j in range(n_objects)])
+            out["confusion_rate"] = confusion_rate(points, stacked, target, poses, widths)
+    return out
+
+
+def scene_masks(dataset: Dataset, scene_id: str, n_prompts: int, n_points: int) -> dict[int, np.ndarray]:
+    """The scene's object masks that exist, by object index (for scoring only)."""
+    masks = {}
+    for j in range(n_prompts):
+        mask = dataset.load_mask(scene_id, j, n_points)
+        if mask is not None:
+            masks[j] = mask
+    return masks
+
+
+class _Means:
+    """Running means of metric dicts (and of their ``collisions`` breakdowns)."""
+
+    def __init__(self) -> None:
+        self.sums = {k: 0.0 for k in METRICS}
+        self.counts = {k: 0 for k in METRICS}
+        self.coll = {k: 0.0 for k in COLLISION_KEYS}
+        self.coll_n = 0
+
+    def add(self, values: dict[str, Any]) -> None:
+        for k, v in values.items():
+            if k == "collisions":
+                for c in COLLISION_KEYS:
+                    self.coll[c] += v[c]
+                self.coll_n += 1
+            else:
+                self.sums[k] += v
+                self.counts[k] += 1
+
+    def mean(self, key: str) -> float | None:
+        return self.sums[key] / self.counts[key] if self.counts[key] else None
+
+    def means(self) -> dict[str, float | None]:
+        return {k: self.mean(k) for k in METRICS}
+
+    def collisions(self) -> dict[str, float]:
+        return {k: v / self.coll_n for k, v in self.coll.items()} if self.coll_n else {}
+
+
+def evaluate(
+    detector: Detector,
+    dataset: Dataset,
+    *,
+    split: Split = "test",
+    request: DetectRequest | None = None,
+    max_pairs: int | None = None,
+    fine_grained: bool = False,
+    progress: bool | None = None,
+    on_pair: Callable[[dict[str, Any]], None] | None = None,
+    pipeline: Pipeline | None = None,
+) -> EvalResult:
+    """Run the detection pipeline per pair (each pair seeded with ``request.seed``) and average raw and delivered metrics.
+
+    ``request``'s prompt is replaced by each pair's. Ground truth only scores: the pipeline never
+    sees it. ``progress=None`` shows a tqdm bar on stderr when it is a terminal; ``on_pair``
+    receives each pair's record (scene, object, prompt, delivered metrics, ``"raw"``) as it finishes.
+    """
+    request = request or DetectRequest(prompt="-")
+    pipeline = pipeline or Pipeline(detector)
+    pairs, skipped = eval_pairs(dataset, split, fine_grained=fine_grained, max_pairs=max_pairs)
+    delivered, raw = _Means(), _Means()
+    records: list[dict[str, Any]] = []
+    cache: tuple[str, np.ndarray, int, dict[int, np.ndarray]] | None = None
+    bar = tqdm(pairs, desc="eval", unit="pair", file=sys.stderr, disable=(None if progress is None else not progress))
+    npg = pipeline.validate(replace(request, prompt="x"))
+    for pair in bar:
+        if cache is None or cache[0] != pair.scene_id:
+            prompts = dataset.load_prompts(pair.scene_id) or []
+            pts = dataset.load_points(pair.scene_id)
+            cache = (pair.scene_id, pts, len(prompts), scene_masks(dataset, pair.scene_id, len(prompts), pts.shape[0]))
+        _, points, prompts_n, masks = cache
+        out = pipeline.run(points, replace(request, prompt=pair.prompt))
+        gt = dataset.load_grasps(pair.scene_id, pair.obj)
+        kw = dict(gt=gt, masks=masks, target=pair.obj, n_objects=prompts_n)
+        values = detection_metrics(points, out.poses, out.widths, out.vectors, it_s=out.timings["total"], **kw)
+        r = out.raw_sample
+        raw_values = detection_metrics(points, r.poses, r.widths, r.vectors, it_s=out.raw.total_s, **kw)
+        if out.segment is not None and pair.obj in masks:  # the head's mask of the named object, at p > 0.5
+            values["seg_iou"] = raw_values["seg_iou"] = mask_iou(out.segment > 0.5, masks[pair.obj])
+        delivered.add(values)
+        raw.add(raw_values)
+        record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values, "passed": out.passed,
+                  "raw": raw_values}
+        if pair.obj in masks:
+            record["mask_points"] = int(np.count_nonzero(masks[pair.obj]))
+        records.append(record)
+        if on_pair is not None:
+            on_pair(record)
+        if delivered.counts["success_rate"]:
+            bar.set_postfix(success=f"{delivered.mean('success_rate'):.3f}", raw=f"{raw.mean('success_rate'):.3f}")
+    bar.close()
+    form = pipeline.detector.form(request.guidance, request.w, request.w_neg)
+    settings = {"npg": npg, "guidance": form.name if npg else None, "w": form.w if npg else None,
+                "w_neg": form.w_neg if npg else None, "sampler": request.sampler,
+                "steps": pipeline.detector.check_request("x", request.n, request.sampler, request.steps),
+                "n": request.n, "seed": request.seed, "raw_only": request.raw,
+                "oversample": 1 if request.raw else request.oversample, "repair": request.repair and not request.raw,
+                "evaluator": None if request.raw else pipeline.evaluator_name}
+    return EvalResult(delivered.means(), len(pairs), dict(delivered.counts), skipped, records, raw.means(),
+                      delivered.collisions(), raw.collisions(), settings)

@@ -1,0 +1,306 @@
+"""Diffusion around the denoiser: the schedule and DDPM/DDIM sampling with negative prompt guidance
+(the training objective is :mod:`model.training.losses`).
+
+Schedule (T = 200, beta linear 1e-4 -> 0.02), two conventions, both indexed by t = 0..T:
+
+* ``"paper"``: beta_1..beta_T = linspace(1e-4, 0.02, T), alpha_bar_t = prod_{i=1..t} alpha_i,
+  alpha_bar_0 = 1 (Ho et al.; the paper's equations).
+* ``"reference"``: what the reference code computes and its checkpoints were trained with:
+  beta_t = 1e-4 + (0.02 - 1e-4) t / T for t = 0..T and alpha_bar_t = prod_{i=0..t} alpha_i, so
+  alpha_bar includes alpha_0 (one step off the textbook). Its seven buffers are :meth:`Schedule.buffers`.
+
+Training draws t uniformly in 1..T. Sampling runs from t = T down to 1 (DDPM: all T steps with
+sigma_t = sqrt(beta_t) and no noise at t = 1, as the reference; DDIM: any subset of 1..T ending
+at 1, eta = 0 by default, whose last step lands on alpha_bar = 1, the clean grasp).
+
+Guidance: the branches as one batch — the prompt dropped (the prompt times a zero mask, as the
+reference trains it), the prompt, and one branch per negative — combined by a guidance form
+(:mod:`model.sampling.guidance`; ``paper`` is the paper's ``eps(0) + w (eps(t) - eps(t~))``). The negatives,
+chosen by ``negative_mode``:
+
+* ``"learned"``: t~ = negative_net(mean(tokens) - t), the paper's learned negative prompt;
+* ``"user"``: the user-named negatives' embeddings u_1..u_k, one branch each;
+* ``"both"``: t~ and u_1..u_k.
+
+Each named negative costs one more branch of n grasps per step; combining branch *outputs*
+keeps every branch an input the model was trained on (an average of embeddings is not).
+``npg=False`` is the plain conditional model eps(g, S, t). ``eps_clip`` clamps the guided noise
+to [-eps_clip, eps_clip] (the reference sampler's 1.0; ``None``, the default, turns it off, as
+our checkpoints are trained and measured); the grasp itself is never clipped.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+
+from model.errors import InputError, LGrasp6DError
+from model.sampling.guidance import GuidanceForm, combine, negated_attention
+from model.network.network import GRASP_DIM, LGrasp6DNet, SceneContext
+
+Convention = Literal["paper", "reference"]
+NegativeMode = Literal["learned", "user", "both"]
+StepCallback = Callable[[int, int, torch.Tensor], "bool | None"]
+
+
+class Cancelled(LGrasp6DError):
+    """Sampling was stopped by its cancel event or by a callback returning False."""
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Linear-beta schedule, float64 tensors of length T + 1 indexed by the diffusion step t."""
+
+    T: int
+    betas: torch.Tensor
+    alphas: torch.Tensor
+    alpha_bars: torch.Tensor
+    convention: Convention
+
+    @classmethod
+    def linear(
+        cls, T: int = 200, beta_1: float = 1e-4, beta_T: float = 0.02, convention: Convention = "paper"
+    ) -> Schedule:
+        """The schedule of the paper (``"paper"``) or exactly the reference code's (``"reference"``)."""
+        if T < 1:
+            raise InputError(f"T must be >= 1, got {T}")
+        steps = torch.arange(T + 1, dtype=torch.float64)
+        if convention == "reference":
+            betas = beta_1 + (beta_T - beta_1) * steps / T
+            alphas = 1 - betas
+            alpha_bars = torch.cumsum(torch.log(alphas), 0).exp()
+        elif convention == "paper":
+            betas = torch.zeros(T + 1, dtype=torch.float64)
+            betas[1:] = torch.linspace(beta_1, beta_T, T, dtype=torch.float64)
+            alphas = 1 - betas
+            alpha_bars = torch.cumprod(alphas, 0)  # alpha_0 = 1: alpha_bar_0 = 1
+        else:
+            raise InputError(f"unknown schedule convention {convention!r} (paper|reference)")
+        return cls(T, betas, alphas, alpha_bars, convention)
+
+    def buffers(self) -> dict[str, torch.Tensor]:
+        """The reference's seven schedule buffers (``alpha_t`` ... ``mab_over_sqrtmab``), float64 (T + 1,)."""
+        sqrtmab = torch.sqrt(1 - self.alpha_bars)
+        return {
+            "alpha_t": self.alphas,
+            "oneover_sqrta": 1 / torch.sqrt(self.alphas),
+            "sqrt_beta_t": torch.sqrt(self.betas),
+            "alphabar_t": self.alpha_bars,
+            "sqrtab": torch.sqrt(self.alpha_bars),
+            "sqrtmab": sqrtmab,
+            "mab_over_sqrtmab": (1 - self.alphas) / sqrtmab,
+        }
+
+    def q_sample(self, g0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """g_t = sqrt(alpha_bar_t) g0 + sqrt(1 - alpha_bar_t) noise (``t`` broadcast over the last axis)."""
+        ab = self.alpha_bars.to(g0.device)[t].unsqueeze(-1)
+        return (ab.sqrt() * g0 + (1 - ab).sqrt() * noise).to(g0.dtype)
+
+
+# -- step arithmetic (float64 coefficients, applied to float32 grasps) ----------------------------
+def ddpm_step(schedule: Schedule, g_t: torch.Tensor, eps: torch.Tensor, t: int, z: torch.Tensor | None) -> torch.Tensor:
+    """g_{t-1} = (g_t - beta_t / sqrt(1 - alpha_bar_t) eps) / sqrt(alpha_t) + sqrt(beta_t) z (z = 0 at t = 1)."""
+    a, ab, b = float(schedule.alphas[t]), float(schedule.alpha_bars[t]), float(schedule.betas[t])
+    out = (g_t - (b / (1 - ab) ** 0.5) * eps) / a**0.5
+    if t > 1 and z is not None:
+        out = out + b**0.5 * z
+    return out
+
+
+def ddim_step(
+    schedule: Schedule,
+    g_t: torch.Tensor,
+    eps: torch.Tensor,
+    t: int,
+    t_prev: int,
+    eta: float = 0.0,
+    z: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """DDIM (Song et al. eq. 12) from t to t_prev; ``t_prev = 0`` lands on alpha_bar = 1 (the clean grasp)."""
+    ab = float(schedule.alpha_bars[t])
+    ab_prev = 1.0 if t_prev <= 0 else float(schedule.alpha_bars[t_prev])
+    g0 = (g_t - (1 - ab) ** 0.5 * eps) / ab**0.5
+    sigma = eta * ((1 - ab_prev) / (1 - ab) * (1 - ab / ab_prev)) ** 0.5
+    out = ab_prev**0.5 * g0 + max(1 - ab_prev - sigma**2, 0.0) ** 0.5 * eps
+    if sigma > 0 and z is not None:
+        out = out + sigma * z
+    return out
+
+
+def ddim_timesteps(T: int, steps: int) -> list[int]:
+    """``steps`` distinct diffusion steps from T down to 1, evenly spaced."""
+    if not 1 <= steps <= T:
+        raise InputError(f"DDIM steps must be in 1..{T}, got {steps}")
+    if steps == 1:
+        return [T]
+    grid = torch.linspace(T, 1, steps, dtype=torch.float64).round().long().tolist()
+    return sorted(set(grid), reverse=True)
+
+
+def generator_device(generator: torch.Generator | None, device: torch.device) -> torch.device:
+    """Where random numbers are drawn: the generator's device, so a seed means the same draws on any device."""
+    return generator.device if generator is not None else device
+
+
+def gaussian(shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device,
+             dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """Normal noise drawn on the generator's device (so a seed means the same numbers anywhere)."""
+    return torch.randn(shape, generator=generator, device=generator_device(generator, device), dtype=dtype).to(device)
+
+
+# -- sampling -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Guidance:
+    """The embeddings a guided sampler conditions on, computed once per scene-prompt pair."""
+
+    text: torch.Tensor  # (D,)
+    negatives: torch.Tensor | None  # (k, D): one branch each; None without NPG
+    learned: torch.Tensor | None = None  # (D,): the learned t~ when it is among the negatives (reports)
+
+
+def guidance_embeddings(
+    net: LGrasp6DNet,
+    context: SceneContext,
+    text: torch.Tensor,
+    *,
+    npg: bool = True,
+    negative_mode: NegativeMode = "learned",
+    user_negatives: torch.Tensor | None = None,
+) -> Guidance:
+    """Prompt and negative embeddings for one scene (``context.batch == 1``); see the module docstring."""
+    text = text.reshape(-1)
+    if not npg:
+        return Guidance(text, None)
+    if negative_mode not in ("learned", "user", "both"):
+        raise InputError(f"unknown negative mode {negative_mode!r} (learned|user|both)")
+    users = None if user_negatives is None else user_negatives.reshape(-1, text.shape[0]).to(text)
+    if negative_mode != "learned" and (users is None or users.shape[0] == 0):
+        raise InputError(f"negative mode {negative_mode!r} needs at least one named negative")
+    parts, learned = [], None
+    if negative_mode in ("learned", "both"):
+        learned = net.negative_embedding(context, text.unsqueeze(0))
+        parts.append(learned)
+    if negative_mode in ("user", "both"):
+        parts.append(users)
+    return Guidance(text, torch.cat(parts), None if learned is None else learned[0])
+
+
+class GuidedEps:
+    """The guided noise for one scene: every branch in one batch, combined by the guidance form."""
+
+    def __init__(self, net: LGrasp6DNet, context: SceneContext, guidance: Guidance, form: GuidanceForm,
+                 eps_clip: float | None = None):
+        self.net, self.context, self.form, self.eps_clip = net, context, form, eps_clip
+        if form.edits_attention and guidance.negatives is not None and not net.anchor:
+            raise InputError(f"guidance form {form.name!r} acts on the anchor: this checkpoint has none")
+        text = guidance.text.view(1, -1)
+        if guidance.negatives is None:
+            self.texts, self.k = text, 0
+        else:  # rows: [prompt dropped (x 0)], prompt, negative_1..k
+            self.k = guidance.negatives.shape[0]
+            rows = [text * 0] if form.needs_null else []
+            self.texts = torch.cat(rows + [text, guidance.negatives.to(text)])
+        # a segmenting network labels the fine centroids once per branch text, not at every step
+        segmenting = getattr(net, "segment", False)  # duck-typed noise predictors (tests, analytic models) have none
+        self.segment = net.segment_logits(context, self.texts.unsqueeze(0)) if segmenting else None  # (1, branches, m)
+
+    def __call__(self, g: torch.Tensor, t: int) -> torch.Tensor:
+        n = g.shape[0]
+        branches = self.texts.shape[0]
+        text = self.texts.unsqueeze(1).expand(branches, n, -1).reshape(1, branches * n, -1)
+        g_all = g.repeat(branches, 1).unsqueeze(0)
+        segment = None if self.segment is None else self.segment.repeat_interleave(n, 1)  # (1, branches * n, m)
+        if self.k and self.form.edits_attention:
+            eps = self._where(g_all, t, text, n, segment)
+        else:
+            extra = {} if segment is None else {"segment": segment}  # duck-typed predictors take no segment
+            eps = self.net.predict_noise(g_all, t, text, self.context, **extra)[0]
+            if self.k:
+                parts = eps.split(n)
+                e0 = parts[0] if self.form.needs_null else None
+                et = parts[1 if self.form.needs_null else 0]
+                eps = combine(self.form, e0, et, torch.stack(parts[-self.k:]))
+        return eps.clamp(-self.eps_clip, self.eps_clip) if self.eps_clip is not None else eps
+
+    def _where(self, g_all: torch.Tensor, t: int, text: torch.Tensor, n: int, segment: torch.Tensor | None) -> torch.Tensor:
+        residual, pi = self.net.predict_parts(g_all, t, text, self.context)
+        a = pi[0].split(n)  # (n, tokens) per branch: prompt dropped, prompt, negatives
+        pi_t = negated_attention(self.form, a[0], a[1], torch.stack(a[2:]))
+        g = g_all[:, :n]
+        prompt_segment = None if segment is None else segment[:, n:2 * n]
+        return self.net.anchor_noise(residual[:, n:2 * n], g, t, pi_t.unsqueeze(0), self.context, prompt_segment)[0]
+
+
+@torch.no_grad()
+def sample(
+    net: LGrasp6DNet,
+    schedule: Schedule,
+    context: SceneContext,
+    text: torch.Tensor,
+    n: int = 64,
+    *,
+    sampler: Literal["ddpm", "ddim"] = "ddpm",
+    steps: int | None = None,
+    form: GuidanceForm | None = None,
+    npg: bool = True,
+    negative_mode: NegativeMode = "learned",
+    user_negatives: torch.Tensor | None = None,
+    eta: float = 0.0,
+    eps_clip: float | None = None,
+    generator: torch.Generator | None = None,
+    callback: StepCallback | None = None,
+    every: int = 1,
+    cancel: threading.Event | None = None,
+) -> torch.Tensor:
+    """Sample ``n`` grasp vectors ``(n, 7)`` for one scene (``context`` from ``net.encode_scene``).
+
+    ``sampler="ddpm"`` runs all T steps (``steps`` must be None or T); ``"ddim"`` runs ``steps``
+    (default 50) evenly spaced ones. ``form`` combines the branches (default: ``paper`` at
+    :data:`~model.defaults.DEFAULT_W`; :mod:`model.sampling.guidance`). ``generator`` fixes every random draw: the same seed gives the
+    same grasps. ``callback(i, t, g)`` is called after every ``every``-th step (and the last) with
+    the step count done, the diffusion step reached and the current grasps; returning False, or
+    setting ``cancel``, raises :class:`Cancelled`.
+    """
+    if context.batch != 1:
+        raise InputError(f"sample() takes one scene, the context holds {context.batch}")
+    if n < 1:
+        raise InputError(f"number of grasps must be >= 1, got {n}")
+    if every < 1:
+        raise InputError(f"callback interval must be >= 1, got {every}")
+    T = schedule.T
+    if sampler == "ddpm":
+        if steps not in (None, T):
+            raise InputError(f"DDPM runs all {T} steps (got steps={steps}); use the DDIM sampler for fewer")
+        times = list(range(T, 0, -1))
+    elif sampler == "ddim":
+        times = ddim_timesteps(T, 50 if steps is None else steps)
+    else:
+        raise InputError(f"unknown sampler {sampler!r} (ddpm|ddim)")
+    device = context.tokens.device
+    guided = GuidedEps(
+        net,
+        context,
+        guidance_embeddings(net, context, text.to(device), npg=npg, negative_mode=negative_mode, user_negatives=user_negatives),
+        form if form is not None else GuidanceForm(),
+        eps_clip,
+    )
+    g = gaussian((n, GRASP_DIM), generator, device)
+    for i, t in enumerate(times):
+        if cancel is not None and cancel.is_set():
+            raise Cancelled("sampling cancelled")
+        t_next = times[i + 1] if i + 1 < len(times) else 0
+        eps = guided(g, t)
+        if sampler == "ddpm":
+            g = ddpm_step(schedule, g, eps, t, gaussian((n, GRASP_DIM), generator, device) if t > 1 else None)
+        else:
+            z = gaussian((n, GRASP_DIM), generator, device) if eta > 0 and t_next > 0 else None
+            g = ddim_step(schedule, g, eps, t, t_next, eta, z)
+        done = i + 1
+        if callback is not None and (done % every == 0 or done == len(times)):
+            if callback(done, t_next, g.clone()) is False:
+                raise Cancelled("sampling cancelled by the progress callback")
+    return g

@@ -1,0 +1,418 @@
+"""The one detection pipeline the viewer, the REST API and every command call.
+
+A :class:`DetectRequest` holds every setting of a detection and its default, written once here.
+:meth:`Pipeline.run` turns it into grasps a robot can use, in five stages:
+
+1. **sample** ``oversample * n`` raw grasps in one batch (the scene's encoding is kept per scene
+   and seed, so a further prompt on a scene already shown skips the encoder);
+2. **check** each exactly: does the gripper marker hold a scene point (the CFR rule), how many
+   points lie between the fingers (the closing volume);
+3. **repair**, when fewer than ``n`` candidates pass, colliding grasps where a small move frees them (:data:`REPAIR_MOVES`: back off along
+   the approach axis, open wider up to the gripper's limit, turn a little about the approach
+   axis), re-checked after the move;
+4. **score** without ground truth: the checkpoint's learned grasp evaluator when it carries one
+   (:mod:`model.network.evaluator`; it scores the grasps that pass), else the twin-aware support (how
+   many candidates agree);
+5. **deliver** ``n`` grasps, those that pass the checks first, best score first; when fewer than
+   ``n`` pass, the tail holds the best failing ones, flagged, so every figure is over ``n``.
+
+Only the cloud, the prompt and the model are used: ground-truth masks and grasps are for scoring
+(``model.evaluation.evaluate``), never for choosing. ``raw=True`` returns the plain samples as drawn, with
+their checks, for research comparisons (the paper's protocol).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property, partial
+from typing import Any, Literal
+
+import numpy as np
+
+from model.sampling.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points, _digest
+from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFAULT_STEPS  # noqa: F401 (DEFAULT_STEPS: see steps)
+from model.defaults import (MAX_GRASPS, MAX_GRASPS_LARGE, MAX_NEGATIVES, MAX_OVERSAMPLE, MAX_PROMPT, MAX_SEED, MAX_STEPS,
+                            MAX_W)
+from model.sampling.diffusion import NegativeMode
+from model.errors import InputError
+from model.geometry.grasp import MAX_WIDTH, poses_to_vectors, twin_distance_matrix
+from model.geometry.gripper import grasp_checks
+
+MAX_CANDIDATES = 2048  # K * n never exceeds this
+MIN_HELD_POINTS = 1  # a grasp must hold at least this many scene points between its fingers
+SUPPORT_RADIUS = 0.4  # the CR threshold, in the 7-D grasp space (twin-aware)
+SCENE_CACHE_SIZE = 8
+REPAIR_SPARE = 8  # colliders repaired beyond twice the shortfall (some repairs fail)
+
+Sampler = Literal["ddim", "ddpm"]
+
+
+@dataclass(frozen=True)
+class Move:
+    """A repair: back off ``back`` m along the approach axis, open ``wider`` m more, turn ``turn`` rad about the approach axis."""
+
+    name: str
+    back: float = 0.0
+    wider: float = 0.0
+    turn: float = 0.0
+
+
+# Tried in this order; the first that frees a grasp and keeps points between its fingers wins.
+# Chosen on the validation folder (seed 3, scenes 700-739; 1,287 colliding raw samples of the
+# shipped checkpoint): the greedy cover of 99 back-off / open / turn combinations. One move alone
+# frees at most 61 % of the colliders; these eight together free 98 % (MODEL_CARD.md).
+REPAIR_MOVES: tuple[Move, ...] = (
+    Move("back 1 cm, open 6 cm", back=0.01, wider=0.06),
+    Move("back 3 cm, open 6 cm, turn +30°", back=0.03, wider=0.06, turn=np.radians(30)),
+    Move("back 1 cm, open 6 cm, turn -30°", back=0.01, wider=0.06, turn=np.radians(-30)),
+    Move("back 5 cm, open 6 cm, turn +15°", back=0.05, wider=0.06, turn=np.radians(15)),
+    Move("open 2 cm, turn -15°", wider=0.02, turn=np.radians(-15)),
+    Move("open 4 cm, turn +30°", wider=0.04, turn=np.radians(30)),
+    Move("back 2 cm, turn -30°", back=0.02, turn=np.radians(-30)),
+    Move("back 5 cm, open 2 cm, turn +30°", back=0.05, wider=0.02, turn=np.radians(30)),
+)
+
+
+@dataclass(frozen=True)
+class DetectRequest:
+    """Everything a detection depends on; the same request on the same points gives the same grasps.
+
+    ``npg=None`` follows the checkpoint's default guidance; ``guidance`` names the form and ``w`` /
+    ``w_neg`` its scales (None: the checkpoint's, :meth:`model.sampling.detector.Detector.form`); ``negative_mode=None`` is ``"both"``
+    when ``negatives`` are named, else ``"learned"``. ``steps``: DDIM step count (None:
+    ``DEFAULT_STEPS``); DDPM always runs all T (None or T). ``raw`` returns the ``n`` samples as drawn, unchecked and unranked.
+    """
+
+    prompt: str
+    n: int = DEFAULT_N
+    sampler: Sampler = DEFAULT_SAMPLER
+    steps: int | None = None  # None: DDIM-DEFAULT_STEPS, or all T for DDPM
+    w: float | None = None
+    npg: bool | None = None
+    guidance: str | None = None
+    w_neg: float | None = None
+    negatives: tuple[str, ...] = ()
+    negative_mode: NegativeMode | None = None
+    seed: int = 0
+    raw: bool = False
+    oversample: int = DEFAULT_OVERSAMPLE
+    repair: bool = True
+    large_n: bool = False  # n up to MAX_GRASPS_LARGE: the commands' --allow-large-n, never the API's
+
+    def check_bounds(self) -> None:
+        """Refuse a request outside the limits every front end shares (one-line InputError), before any model is loaded."""
+        if not isinstance(self.prompt, str) or not self.prompt.strip():
+            raise InputError("the prompt is empty: name the object to grasp, e.g. 'grasp the blue mug'")
+        if len(self.prompt) > MAX_PROMPT:
+            raise InputError(f"the prompt has {len(self.prompt)} characters; at most {MAX_PROMPT} are allowed")
+        cap = MAX_GRASPS_LARGE if self.large_n else MAX_GRASPS
+        _integer_in("n (grasps returned)", self.n, 1, cap,
+                    "" if self.large_n else f"; up to {MAX_GRASPS_LARGE} with --allow-large-n")
+        if self.steps is not None:
+            _integer_in("steps", self.steps, 1, MAX_STEPS)
+        _integer_in("oversample", self.oversample, 1, MAX_OVERSAMPLE)
+        _integer_in("seed", self.seed, 0, MAX_SEED)
+        for name, value in (("w", self.w), ("w_neg", self.w_neg)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float, np.floating))
+                                      or not 0.0 <= float(value) <= MAX_W):
+                raise InputError(f"{name} must be a number in 0..{MAX_W:g}, got {value!r}")
+        if len(self.negatives) > MAX_NEGATIVES:
+            raise InputError(f"{len(self.negatives)} negative prompts; at most {MAX_NEGATIVES} are allowed")
+        for text in self.negatives:
+            if not isinstance(text, str) or not text.strip() or len(text) > MAX_PROMPT:
+                raise InputError(f"negative prompts must be 1..{MAX_PROMPT} characters, got {str(text)[:40]!r}")
+
+    def resolved_negative_mode(self, npg: bool) -> NegativeMode:
+        """The negative-prompt mode this request uses under guidance ``npg`` (one rule for every front end)."""
+        if not npg:
+            return "learned"
+        if self.negative_mode is not None:
+            return self.negative_mode
+        return "both" if self.negatives else "learned"
+
+    def candidates(self) -> int:
+        """How many raw grasps stage 1 samples."""
+        return self.n if self.raw else min(self.n * self.oversample, max(MAX_CANDIDATES, self.n))
+
+
+@dataclass
+class Verdicts:
+    """Per returned grasp ``(n,)``: the exact checks, the repair applied, the score and why it passed or not."""
+
+    collides: np.ndarray  # bool: the marker holds a scene point (CFR rule)
+    held: np.ndarray  # int: scene points in the closing volume
+    passed: np.ndarray  # bool: collision-free and holds at least MIN_HELD_POINTS points
+    score: np.ndarray  # float: the ranking score (evaluator probability or support)
+    support: np.ndarray  # int: candidates within SUPPORT_RADIUS (twin-aware)
+    repair: list[str]  # the move that freed the grasp, "" for none
+    evaluator: np.ndarray | None = None  # float: the evaluator's P(success) where it ran (passing grasps), else NaN
+
+    def reason(self, i: int) -> str:
+        """One line for grasp ``i``: ``ok``, ``ok (repaired: …)``, or what failed."""
+        bad = []
+        if self.collides[i]:
+            bad.append("collides with the scene")
+        if self.held[i] < MIN_HELD_POINTS:
+            bad.append("nothing between the fingers")
+        if bad:
+            return "; ".join(bad)
+        return f"ok (repaired: {self.repair[i]})" if self.repair[i] else "ok"
+
+    def record(self, i: int) -> dict[str, Any]:
+        """Grasp ``i``'s checks as JSON-ready fields."""
+        return {
+            "collision": bool(self.collides[i]),
+            "held_points": int(self.held[i]),
+            "passed": bool(self.passed[i]),
+            "score": float(self.score[i]),
+            "support": int(self.support[i]),
+            "repair": self.repair[i] or None,
+            "evaluator": None if self.evaluator is None or np.isnan(self.evaluator[i]) else float(self.evaluator[i]),
+            "reason": self.reason(i),
+        }
+
+
+@dataclass
+class Delivery:
+    """What :meth:`Pipeline.run` returns: ``n`` grasps best first, their verdicts, and the raw samples they came from."""
+
+    request: DetectRequest
+    npg: bool
+    poses: np.ndarray  # (n, 4, 4) camera frame
+    widths: np.ndarray  # (n,) m
+    vectors: np.ndarray  # (n, 7) ours
+    verdicts: Verdicts
+    raw: Detection  # every sample as drawn (oversample * n, or n with raw=True)
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage and "total"
+    evaluator: str | None = None  # which evaluator ranked (None: support)
+    guidance: str | None = None  # the form and scales used, e.g. "paper w=0.2" (None without NPG)
+    segmenter: Callable[[], np.ndarray] | None = field(default=None, repr=False)  # a segmenting checkpoint's head
+
+    @cached_property
+    def segment(self) -> np.ndarray | None:
+        """``(N,)`` probability that each point is the named object (None without a segmenting checkpoint).
+
+        Computed on first use: the viewer and the evaluation read it, the API and the commands do not.
+        """
+        return None if self.segmenter is None else self.segmenter()
+
+    @property
+    def raw_sample(self) -> Detection:
+        """The first ``n`` raw samples: i.i.d. draws, what a plain ``n``-grasp sampler returns (the paper's protocol)."""
+        n = self.request.n
+        r = self.raw
+        return Detection(r.poses[:n], r.widths[:n], r.vectors[:n], r.encode_s, r.sample_s, r.total_s, r.negative)
+
+    @property
+    def passed(self) -> int:
+        return int(self.verdicts.passed.sum())
+
+    def grasps(self) -> list[dict[str, Any]]:
+        """The delivered grasps best first, JSON-ready (rank, pose, width, vector and checks)."""
+        return [
+            {"rank": i + 1, "pose": self.poses[i].tolist(), "width": float(self.widths[i]), "vector": self.vectors[i].tolist(),
+             **self.verdicts.record(i)}
+            for i in range(len(self.widths))
+        ]
+
+
+class SceneCache:
+    """The last few scene encodings, keyed by (points digest, seed); thread-safe."""
+
+    def __init__(self, size: int = SCENE_CACHE_SIZE) -> None:
+        self.size = size
+        self._items: OrderedDict[tuple[str, int], EncodedScene] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, detector: Detector, points: np.ndarray, seed: int) -> EncodedScene:
+        """The encoding of ``points`` for ``seed``: kept, or made now and kept."""
+        pts = _check_points(points)
+        key = (_digest(pts), int(seed))
+        with self._lock:
+            hit = self._items.get(key)
+            if hit is not None:
+                self._items.move_to_end(key)
+                return hit
+        encoded = detector.encode_scene(pts, seed)
+        with self._lock:
+            self._items[key] = encoded
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+        return encoded
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
+# -- pure stages ------------------------------------------------------------------------------------
+def check(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 2: ``(M,)`` collides (CFR rule), ``(M,)`` points held in the closing volume."""
+    return grasp_checks(points, poses, widths)
+
+
+def apply_move(poses: np.ndarray, widths: np.ndarray, move: Move) -> tuple[np.ndarray, np.ndarray]:
+    """The grasps after ``move``: palm backed off along -z, yaw about the approach axis, width opened (capped)."""
+    out = np.array(poses, dtype=np.float64, copy=True)
+    if move.turn:
+        c, s = np.cos(move.turn), np.sin(move.turn)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        out[:, :3, :3] = out[:, :3, :3] @ rz
+    if move.back:
+        out[:, :3, 3] -= move.back * out[:, :3, 2]
+    return out, np.minimum(np.asarray(widths, dtype=np.float64) + move.wider, MAX_WIDTH)
+
+
+def repair(
+    points: np.ndarray, poses: np.ndarray, widths: np.ndarray, moves: Sequence[Move] = REPAIR_MOVES
+) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray, np.ndarray]:
+    """Stage 3: try ``moves`` in order on every grasp (all moves in one batch of checks); keep the first that frees it.
+
+    Returns the poses, widths, the move name per grasp ("" where none freed it, the grasp then
+    unchanged), and the re-checked collides / held arrays.
+    """
+    m = len(widths)
+    # One batch of checks: the grasps as they are (row 0), then each move.
+    moved = [(np.asarray(poses, float), np.asarray(widths, float))] + [apply_move(poses, widths, mv) for mv in moves]
+    all_poses = np.concatenate([p for p, _ in moved])
+    all_widths = np.concatenate([w for _, w in moved])
+    collides, held = check(points, all_poses, all_widths)
+    ok = (~collides & (held >= MIN_HELD_POINTS)).reshape(len(moved), m)[1:]
+    chosen = np.where(ok.any(0), ok.argmax(0) + 1, 0) if len(moves) else np.zeros(m, int)  # 0: unchanged
+    rows = chosen * m + np.arange(m)
+    names = [moves[k - 1].name if k else "" for k in chosen]
+    return all_poses[rows], all_widths[rows], names, collides[rows], held[rows]
+
+
+def support(vectors: np.ndarray, radius: float = SUPPORT_RADIUS) -> np.ndarray:
+    """``(M,)`` int: other candidates within ``radius`` of each, by the twin-aware distance (a density estimate)."""
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.shape[0] == 0:
+        return np.zeros(0, dtype=int)
+    return (twin_distance_matrix(v, v) < radius).sum(1) - 1
+
+
+def deliver_order(passed: np.ndarray, score: np.ndarray, n: int) -> np.ndarray:
+    """Stage 5: indices of the ``n`` grasps to return: passing ones by score, then the best failing ones."""
+    order = np.lexsort((-np.asarray(score, float), ~np.asarray(passed, bool)))
+    return order[:n]
+
+
+def _integer_in(name: str, value: Any, low: int, high: int, hint: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+        raise InputError(f"{name} must be an integer in {low}..{high}, got {value!r}{hint}")
+
+
+# -- the pipeline -----------------------------------------------------------------------------------
+class Pipeline:
+    """A detector (and the grasp evaluator its checkpoint carries) behind :meth:`run`; one per process is enough."""
+
+    def __init__(self, detector: Detector, cache_size: int = SCENE_CACHE_SIZE) -> None:
+        self.detector = detector
+        self.scenes = SceneCache(cache_size)
+
+    @property
+    def evaluator_name(self) -> str | None:
+        ev = self.detector.evaluator
+        return None if ev is None else ev.name
+
+    def validate(self, request: DetectRequest) -> bool:
+        """Check a request before it is queued (one-line InputError); the guidance it will use."""
+        request.check_bounds()
+        det = self.detector
+        det.check_request(request.prompt, request.n, request.sampler, request.steps)
+        npg = det.guidance(request.npg)
+        mode = request.resolved_negative_mode(npg)
+        det.form(request.guidance, request.w, request.w_neg, npg=npg)  # refuses scales or a form this model cannot use
+        if request.negatives and not npg:
+            raise InputError("negative prompts need negative guidance; turn negative guidance on")
+        if npg and mode in ("user", "both") and not request.negatives:
+            raise InputError(f"negative mode {mode!r} needs at least one negative prompt")
+        return npg
+
+    def run(
+        self,
+        points: np.ndarray,
+        request: DetectRequest,
+        *,
+        callback: ProgressCallback | None = None,
+        every: int = 1,
+        cancel: threading.Event | None = None,
+    ) -> Delivery:
+        """Detect, check, repair, score and deliver ``request.n`` grasps for ``points`` ``(N, 6)``."""
+        start = time.perf_counter()
+        npg = self.validate(request)
+        pts = _check_points(points)
+        scene = self.scenes.get(self.detector, pts, request.seed)
+        t_enc = time.perf_counter()
+        mode = request.resolved_negative_mode(npg)
+        raw = self.detector.detect(
+            pts, request.prompt, n=request.candidates(), sampler=request.sampler,
+            steps=request.steps, w=request.w, npg=npg, guidance=request.guidance, w_neg=request.w_neg,
+            negatives=request.negatives if npg and mode != "learned" else (), negative_mode=mode,
+            seed=request.seed, callback=callback, every=every, cancel=cancel, scene=scene,
+        )
+        t_sample = time.perf_counter()
+        xyz = pts[:, :3].astype(np.float64)
+        collides, held = check(xyz, raw.poses, raw.widths)
+        t_check = time.perf_counter()
+        poses, widths = raw.poses, raw.widths
+        names = [""] * len(widths)
+        vectors = raw.vectors
+        passed = ~collides & (held >= MIN_HELD_POINTS)
+        need = request.n - int(passed.sum())
+        if request.repair and not request.raw and need > 0 and collides.any():
+            # Only as many repairs as the delivery can use: the most supported colliders first.
+            colliders = np.nonzero(collides)[0]
+            idx = colliders[np.argsort(-support(vectors[colliders]), kind="stable")[: 2 * need + REPAIR_SPARE]]
+            rp, rw, rn, rc, rh = repair(xyz, poses[idx], widths[idx])
+            poses, widths = poses.copy(), widths.copy()
+            poses[idx], widths[idx], collides[idx], held[idx] = rp, rw, rc, rh
+            for j, i in enumerate(idx):
+                names[i] = rn[j]
+            vectors = poses_to_vectors(poses, widths)
+        t_repair = time.perf_counter()
+        passed = ~collides & (held >= MIN_HELD_POINTS)
+        sup = support(vectors)
+        probs = None
+        evaluator = self.detector.evaluator
+        score = sup / max(len(sup) - 1, 1)
+        if evaluator is not None and not request.raw:
+            # Only grasps that pass are ranked by the evaluator (they come first); the flagged tail keeps support.
+            text = self.detector.encode_text([request.prompt.strip()])[0]
+            probs = np.full(len(widths), np.nan)
+            ok = np.nonzero(passed)[0]
+            probs[ok] = evaluator.predict(scene.context, text, xyz, pts[:, 3:6], poses[ok], widths[ok])
+            score = np.where(passed, probs, score)
+        order = np.arange(len(widths)) if request.raw else deliver_order(passed, score, request.n)
+        t_score = time.perf_counter()
+        verdicts = Verdicts(collides[order], held[order], passed[order], np.asarray(score, float)[order], sup[order],
+                            [names[i] for i in order], None if probs is None else probs[order])
+        timings = {"encode": t_enc - start + raw.encode_s, "sample": raw.sample_s, "check": t_check - t_sample,
+                   "repair": t_repair - t_check, "score": t_score - t_repair, "total": t_score - start}
+        form = self.detector.form(request.guidance, request.w, request.w_neg).describe() if npg else None
+        segmenter = (partial(self.detector.segment, pts, request.prompt, seed=request.seed, scene=scene)
+                     if self.detector.net.segment else None)
+        return Delivery(request, npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
+                        None if request.raw or evaluator is None else evaluator.name, form, segmenter)
+
+
+
+def warm_up(detector: Detector) -> float:
+    """Run one small detection on a made-up tabletop so a server's first real request is not its slowest; seconds taken.
+
+    The first detection in a process pays for lazy work (text-encoder weights, torch's first kernels,
+    the checks' first calls); a front end calls this before it prints its address. Its scene
+    encoding is dropped with the throwaway pipeline, so no cache holds it.
+    """
+    start = time.perf_counter()
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.3, 0.3, 7000), rng.uniform(-0.2, 0.2, 7000), np.full(7000, 0.75)])
+    box = rng.uniform([-0.04, -0.04, 0.65], [0.04, 0.04, 0.75], (1192, 3))
+    xyz = np.concatenate([table, box])
+    rgb = np.concatenate([np.full((7000, 3), 0.6), np.tile([0.1, 0.2, 0.8], (1192, 1))])
+    Pipeline(detector, cache_size=1).run(np.column_stack([xyz, rgb]), DetectRequest("grasp the blue box", n=8, steps=2))
+    return time.perf_counter() - start
