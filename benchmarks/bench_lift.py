@@ -18,7 +18,7 @@ import numpy as np
 
 
 from annotate.lift.ga2d_io import GA2DDataset
-from annotate.lift.grasp_filters import SceneCollider
+from model.geometry.collider import SceneCollider
 from annotate.lift.lift import lift_geometry
 from annotate.lift_job import lift_dataset
 from annotate.synth.synth import synthesize

@@ -161,7 +161,7 @@ class ArmCollider:
     """The arm's links as fcl capsules against the scene points (camera frame, moved to the base frame)."""
 
     def __init__(self, robot: Robot, T_base_camera: np.ndarray, points: np.ndarray) -> None:
-        from annotate.lift.grasp_filters import SceneCollider
+        from model.geometry.collider import SceneCollider
 
         xyz = np.asarray(points, float)[:, :3]
         base_xyz = xyz @ T_base_camera[:3, :3].T + T_base_camera[:3, 3]

@@ -38,6 +38,7 @@ from typing import Literal
 
 import torch
 
+from model.defaults import DEFAULT_SAMPLER, DEFAULT_STEPS
 from model.errors import InputError, LGrasp6DError
 from model.sampling.guidance import GuidanceForm, combine, negated_attention
 from model.network.network import GRASP_DIM, LGrasp6DNet, SceneContext
@@ -243,7 +244,7 @@ def sample(
     text: torch.Tensor,
     n: int = 64,
     *,
-    sampler: Literal["ddpm", "ddim"] = "ddpm",
+    sampler: Literal["ddpm", "ddim"] = DEFAULT_SAMPLER,
     steps: int | None = None,
     form: GuidanceForm | None = None,
     npg: bool = True,
@@ -258,8 +259,8 @@ def sample(
 ) -> torch.Tensor:
     """Sample ``n`` grasp vectors ``(n, 7)`` for one scene (``context`` from ``net.encode_scene``).
 
-    ``sampler="ddpm"`` runs all T steps (``steps`` must be None or T); ``"ddim"`` runs ``steps``
-    (default 50) evenly spaced ones. ``form`` combines the branches (default: ``paper`` at
+    ``sampler="ddpm"`` runs all T steps (``steps`` must be None or T); ``"ddim"`` (the default, as everywhere:
+    :mod:`model.defaults`) runs ``steps`` (default :data:`~model.defaults.DEFAULT_STEPS`) evenly spaced ones. ``form`` combines the branches (default: ``paper`` at
     :data:`~model.defaults.DEFAULT_W`; :mod:`model.sampling.guidance`). ``generator`` fixes every random draw: the same seed gives the
     same grasps. ``callback(i, t, g)`` is called after every ``every``-th step (and the last) with
     the step count done, the diffusion step reached and the current grasps; returning False, or
@@ -277,7 +278,7 @@ def sample(
             raise InputError(f"DDPM runs all {T} steps (got steps={steps}); use the DDIM sampler for fewer")
         times = list(range(T, 0, -1))
     elif sampler == "ddim":
-        times = ddim_timesteps(T, 50 if steps is None else steps)
+        times = ddim_timesteps(T, DEFAULT_STEPS if steps is None else steps)
     else:
         raise InputError(f"unknown sampler {sampler!r} (ddpm|ddim)")
     device = context.tokens.device

@@ -65,7 +65,7 @@ def collect(detector: Detector, dataset: Dataset, *, split: Split = "all", reque
             if j not in masks or not prompt.strip():
                 continue
             det = detector.detect(points, prompt, n=request.candidates(), sampler=request.sampler, steps=request.steps, w=request.w,
-                                  npg=request.npg, seed=request.seed, scene=scene)
+                                  npg=request.npg, guidance=request.guidance, w_neg=request.w_neg, seed=request.seed, scene=scene)
             poses, widths = det.poses.copy(), det.widths.copy()
             collides, _ = check(xyz, poses, widths)
             if collides.any():

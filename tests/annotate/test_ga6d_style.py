@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from annotate.synth.ga6d_style import MonoDepth, monocular_depth
-from annotate.lift.grasp_filters import SceneCollider
+from model.geometry.collider import SceneCollider
 from annotate.lift.lift_convention import FOV_DEG
 from annotate.synth.render import TABLE_LABEL
 from annotate.synth.synth import generate_scene

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from annotate.lift.grasp_filters import SceneCollider, apply_filters
+from annotate.lift.grasp_filters import apply_filters
+from model.geometry.collider import SceneCollider
 from annotate.lift.lift import LiftedObject
 from model.geometry.gripper import points_in_gripper
 

@@ -176,3 +176,21 @@ def test_keys_and_values_made_once_per_scene_match_full_attention():
     torch.testing.assert_close(net._attend(q, tokens, index), full[:, 0])
     single, _ = net.attention(q[:, None], tokens[:1].expand(6, -1, -1), tokens[:1].expand(6, -1, -1), need_weights=False)
     torch.testing.assert_close(net._attend(q, tokens[:1], None), single[:, 0])
+
+
+def test_candidates_are_sampled_with_the_requests_guidance_form_and_scales(labelled, detector):
+    """The evaluator learns on the candidates the pipeline would sample: the form and w_neg are not dropped."""
+    dataset, _ = labelled
+    seen = []
+
+    class Recording:
+        def __getattr__(self, name):
+            return getattr(detector, name)
+
+        def detect(self, points, prompt, **kw):
+            seen.append(kw)
+            return detector.detect(points, prompt, **kw)
+
+    collect(Recording(), dataset, request=DetectRequest("-", n=4, steps=2, oversample=1, npg=True, guidance="composable",
+                                                        w=1.0, w_neg=0.3), max_scenes=1, progress=False)
+    assert seen and all((kw["guidance"], kw["w"], kw["w_neg"], kw["npg"]) == ("composable", 1.0, 0.3, True) for kw in seen)
