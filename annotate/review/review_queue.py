@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from annotate.review.review_store import AUTO_OK, GraspReview, ReviewStore
+from annotate.review.review_store import AUTO_OK, UNSCORED_ERRORS, UNSCORED_SORT, GraspReview, ReviewStore
 
 ACCEPT_REST_BELOW = 0.01  # expected share of wrong labels under which "accept the rest of this object" is offered
 
@@ -23,7 +23,7 @@ class QueueEntry:
     scene: str
     obj: int
     idx: int
-    doubt: float
+    doubt: float | None  # None: the grasp has no doubt score (sorted last)
     reasons: tuple[str, ...]
 
     @property
@@ -32,7 +32,7 @@ class QueueEntry:
 
     def to_json(self) -> dict:
         return {"scene": self.scene, "object": self.obj, "grasp": self.idx, "row": self.row,
-                "doubt": round(self.doubt, 6), "reasons": list(self.reasons)}
+                "doubt": None if self.doubt is None else round(self.doubt, 6), "reasons": list(self.reasons)}
 
 
 def waiting(grasps: list[GraspReview]) -> list[GraspReview]:
@@ -42,14 +42,14 @@ def waiting(grasps: list[GraspReview]) -> list[GraspReview]:
 
 def order(grasps: list[GraspReview]) -> list[GraspReview]:
     """``grasps`` most doubtful first (a grasp without a doubt score last), ties by scene, object, index."""
-    return sorted(grasps, key=lambda g: (-(g.doubt if g.doubt is not None else -1.0), g.scene, g.obj, g.idx))
+    return sorted(grasps, key=lambda g: (-(g.doubt if g.doubt is not None else UNSCORED_SORT), g.scene, g.obj, g.idx))
 
 
 def review_queue(store: ReviewStore, scene: str | None = None, obj: int | None = None,
                  limit: int | None = None) -> list[QueueEntry]:
     """The waiting grasps of the store (or one scene, one object), most doubtful first."""
     rows = store.waiting(scene, obj, None if limit is None else max(0, int(limit)))  # the same order as :func:`order`
-    return [QueueEntry(g.scene, g.obj, g.idx, float(g.doubt if g.doubt is not None else 0.0), g.reasons) for g in rows]
+    return [QueueEntry(g.scene, g.obj, g.idx, None if g.doubt is None else float(g.doubt), g.reasons) for g in rows]
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,6 @@ def store_errors_left(store: ReviewStore, scene: str | None = None, obj: int | N
 
 
 def errors_left(grasps: list[GraspReview]) -> ErrorsLeft:
-    """Sum of the doubts of the waiting grasps among ``grasps`` (a grasp without a score counts as unknown: 0.5)."""
+    """Sum of the doubts of the waiting grasps among ``grasps`` (an unscored grasp counts :data:`UNSCORED_ERRORS`)."""
     rest = waiting(grasps)
-    return ErrorsLeft(len(rest), float(sum(g.doubt if g.doubt is not None else 0.5 for g in rest)))
+    return ErrorsLeft(len(rest), float(sum(g.doubt if g.doubt is not None else UNSCORED_ERRORS for g in rest)))

@@ -35,6 +35,11 @@ from annotate.doubt.doubt import Doubt
 from model.errors import LGrasp6DError
 
 STORE_NAME = "review.sqlite"
+# A grasp lifted before doubt scores existed (or by a run without them) has no doubt. The queue shows it after every
+# scored grasp, and the estimate of the errors left counts it as an even chance of being wrong; both rules live here
+# (the SQL below and annotate.review.review_queue read them), and it prints as "doubt": null.
+UNSCORED_SORT = -1.0  # sort key: below every doubt in 0..1
+UNSCORED_ERRORS = 0.5  # expected wrong labels per unscored grasp
 AUTO_OK, AUTO_REJECTED, ACCEPTED, REJECTED = "auto_ok", "auto_rejected", "accepted", "rejected"
 DECISIONS = (ACCEPTED, REJECTED)
 SCHEMA_VERSION = 2
@@ -214,7 +219,7 @@ class ReviewStore:
         """The grasps nobody decided that the filters passed, most doubtful first (no score: last), ties by
         scene, object, index; at most ``limit`` of them, so a queue over millions of grasps reads only its head."""
         where, args = self._where(scene, obj, list(self._UNDECIDED))
-        sql = self._SELECT + where + " ORDER BY COALESCE(q.doubt, -1.0) DESC, g.scene, g.obj, g.idx"
+        sql = self._SELECT + where + f" ORDER BY COALESCE(q.doubt, {UNSCORED_SORT}) DESC, g.scene, g.obj, g.idx"
         if limit is not None:
             sql += " LIMIT ?"
             args.append(int(limit))
@@ -223,7 +228,7 @@ class ReviewStore:
     def expected_errors(self, scene: str | None = None, obj: int | None = None) -> tuple[int, float]:
         """How many grasps wait (see :meth:`waiting`) and the sum of their doubts (an unscored one counts 0.5)."""
         where, args = self._where(scene, obj, list(self._UNDECIDED))
-        sql = "SELECT COUNT(*), TOTAL(COALESCE(q.doubt, 0.5)) FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene " \
+        sql = f"SELECT COUNT(*), TOTAL(COALESCE(q.doubt, {UNSCORED_ERRORS})) FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene " \
               "AND q.obj = g.obj AND q.idx = g.idx" + where
         n, total = self._con().execute(sql, args).fetchone()
         return int(n), float(total)

@@ -51,7 +51,8 @@ def _print_queue(store: ReviewStore, args: argparse.Namespace) -> int:
               "again to score them, decisions are kept); they count as 0.5 each and come last")
     for e in queue:
         why = "; ".join(e.reasons) or "-"
-        print(f"{e.doubt:6.3f}  {e.scene}  object {e.obj}  grasp {e.idx} (row {e.row})  {why}")
+        doubt = "     -" if e.doubt is None else f"{e.doubt:6.3f}"  # no score: lifted before doubts
+        print(f"{doubt}  {e.scene}  object {e.obj}  grasp {e.idx} (row {e.row})  {why}")
     return 0
 
 

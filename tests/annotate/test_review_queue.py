@@ -13,7 +13,7 @@ from annotate.doubt.doubt import TERMS, load
 from annotate.doubt.doubt_features import FEATURES
 from annotate.synth.label_noise import PlantedError, read_truth
 from annotate.review.queue_measure import index_order, measure_orders, simulate_review
-from annotate.review.review_queue import errors_left, review_queue, store_errors_left
+from annotate.review.review_queue import ErrorsLeft, errors_left, review_queue, store_errors_left
 from annotate.review.review_store import AUTO_OK, AUTO_REJECTED, GraspReview, ReviewStore
 from app.cli import main
 
@@ -125,7 +125,7 @@ def test_doubts_and_decisions_survive_a_sigkill_mid_review(noisy_lifted, tmp_pat
         [k for k in sorted(before, key=lambda k: (-before[k][0], *k)) if k not in decided and after[k].status == AUTO_OK][:5]
 
 
-def test_a_store_from_before_doubts_opens_and_queues_by_index(tmp_path):
+def test_a_store_from_before_doubts_opens_and_queues_by_index(tmp_path, capsys):
     import sqlite3
 
     path = tmp_path / "old.sqlite"
@@ -140,6 +140,13 @@ def test_a_store_from_before_doubts_opens_and_queues_by_index(tmp_path):
     store = ReviewStore(path)
     assert [e.idx for e in review_queue(store)] == [0, 2]
     assert all(g.doubt is None for g in store.grasps())
+    # unscored: an even chance of being wrong in both estimates, and no invented score in the output
+    assert errors_left(store.grasps()) == store_errors_left(store) == ErrorsLeft(2, 1.0)
+    assert [e.to_json()["doubt"] for e in review_queue(store)] == [None, None]
+    assert main(["review", "--store", str(path), "--queue", "--json"]) == 0
+    assert [e["doubt"] for e in json.loads(capsys.readouterr().out)] == [None, None]
+    assert main(["review", "--store", str(path), "--queue"]) == 0
+    assert "     -  s  object 0  grasp 0" in capsys.readouterr().out
 
 
 def test_lifting_again_scores_a_store_lifted_before_doubts_and_keeps_its_decisions(noisy_root, noisy_lifted, tmp_path):
