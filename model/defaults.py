@@ -19,6 +19,7 @@ GUIDANCE_SCALES: dict[str, tuple[float, float | None]] = {
 # The bounds of one detection request, the same in the API, the viewer and the commands
 # (model.sampling.pipeline.DetectRequest.check_bounds): a shared service must not be asked for 75 s of work.
 MAX_GRASPS = 1024  # grasps returned per prompt
+MAX_GRASPS_SHOWN = 256  # the viewer's slider: every returned gripper is drawn in the browser
 MAX_GRASPS_LARGE = 16384  # the commands' --allow-large-n (a batch job on one's own machine)
 MAX_STEPS = 200  # DDIM steps (T)
 MAX_PROMPT = 300  # characters of a prompt or a negative prompt

@@ -13,11 +13,10 @@ import viser
 
 from app.viewer.result import DetectSettings
 from app.viewer.session import ViewerSession
-from model.defaults import DEFAULT_N, DEFAULT_SAMPLER, DEFAULT_STEPS
+from model.defaults import DEFAULT_N, DEFAULT_SAMPLER, DEFAULT_STEPS, MAX_GRASPS_SHOWN, MAX_SEED, MAX_STEPS, MAX_W
 from model.sampling.detector import Progress
 from model.sampling.guidance import FORMS, GuidanceForm, guidance_form
 
-MAX_SCALE = 5.0
 
 
 class PromptPanel:
@@ -32,18 +31,18 @@ class PromptPanel:
             self.detect_button = gui.add_button("Detect", color="green", icon=viser.Icon.PLAYER_PLAY)
             self.cancel_button = gui.add_button("Cancel", disabled=True)
             self.progress = gui.add_progress_bar(0.0, visible=False)
-            self.n_slider = gui.add_slider("Grasps", min=1, max=256, step=1, initial_value=DEFAULT_N)
+            self.n_slider = gui.add_slider("Grasps", min=1, max=MAX_GRASPS_SHOWN, step=1, initial_value=DEFAULT_N)
             self.sampler = gui.add_dropdown("Sampler", ["ddim", "ddpm"], initial_value=DEFAULT_SAMPLER)
-            self.steps = gui.add_slider("DDIM steps", min=1, max=200, step=1, initial_value=DEFAULT_STEPS)
-            self.seed = gui.add_number("Seed", initial_value=0, min=0, max=2**31 - 1, step=1)
+            self.steps = gui.add_slider("DDIM steps", min=1, max=MAX_STEPS, step=1, initial_value=DEFAULT_STEPS)
+            self.seed = gui.add_number("Seed", initial_value=0, min=0, max=MAX_SEED, step=1)
             detector = session.detector
             self.npg = gui.add_checkbox("Negative guidance", initial_value=detector.default_npg if detector else True,
                                         hint="the checkpoint's default is what measured better on held-out data")
             form = detector.default_form if detector else guidance_form()
             self.form = gui.add_dropdown("Guidance form", FORMS, initial_value=form.name,
                                          hint="how the prompt-free, prompted and negative branches combine (model/sampling/guidance.py)")
-            self.w = gui.add_slider("w", min=0.0, max=MAX_SCALE, step=0.05, initial_value=form.w)
-            self.w_neg = gui.add_slider("w_neg", min=0.0, max=MAX_SCALE, step=0.05, initial_value=form.w_neg or 0.0,
+            self.w = gui.add_slider("w", min=0.0, max=MAX_W, step=0.05, initial_value=form.w)
+            self.w_neg = gui.add_slider("w_neg", min=0.0, max=MAX_W, step=0.05, initial_value=form.w_neg or 0.0,
                                         visible=form.w_neg is not None, hint="negative strength (composable, perp)")
             self.raw = gui.add_checkbox("Raw samples", initial_value=False,
                                         hint="the diffusion samples as drawn: no checks, repair or ranking (research comparisons)")

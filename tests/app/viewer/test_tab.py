@@ -42,6 +42,15 @@ def test_the_guidance_checkbox_starts_at_the_checkpoints_choice(tab, detector):
     assert tab.prompt.npg.value is detector.default_npg
 
 
+def test_the_sliders_span_the_request_bounds_of_model_defaults(tab):
+    """The viewer offers what a request may ask (model/defaults.py, the API's bounds too), no more and no less."""
+    from model.defaults import MAX_GRASPS, MAX_GRASPS_SHOWN, MAX_SEED, MAX_STEPS, MAX_W
+
+    p = tab.prompt
+    assert (p.steps.max, p.w.max, p.w_neg.max, p.seed.max) == (MAX_STEPS, MAX_W, MAX_W, MAX_SEED)
+    assert p.n_slider.max == MAX_GRASPS_SHOWN <= MAX_GRASPS
+
+
 def test_opens_the_first_scene_with_its_prompts(tab):
     assert tab.session.scene.id == "synth-0-000000"
     assert tab.scenes.dropdown.value == "synth-0-000000"
