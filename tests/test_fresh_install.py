@@ -10,7 +10,7 @@
   ``annotate`` and ``app`` is imported from a folder outside the repository, all failures reported
   at once. Then the test extra, from the same pins, and in that venv the schemathesis test and a
   headless-Chromium viewer test: the two that broke when a fresh resolution picked pytest 9.2
-  (issue 29), so a new release that breaks the pinned set's neighbours shows here, in CI. The
+  (issue 29), so a pin set that no longer installs or passes on a fresh machine shows here, in CI. The
   copy keeps setuptools' in-tree ``build/`` (which can hold stale modules) out of the repository.
   Skipped, with the reason, when pip cannot reach the package index.
 """
