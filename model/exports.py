@@ -2,7 +2,8 @@
 
 A subpackage lists its public names by module; :func:`lazy_exports` gives it the module-level ``__getattr__`` and
 ``__dir__`` (PEP 562) that import a name's module the first time the name is asked for. Importing one module of a
-package therefore imports only that module and what it needs, and a later move of a module changes one line here.
+package therefore imports only that module and what it needs, and a later move of a module changes one line of the
+package's ``__init__``, not every import.
 """
 
 from __future__ import annotations

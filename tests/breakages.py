@@ -88,10 +88,8 @@ def target_rate_negative() -> None:
     """The target rate comes out as -7."""
     def broken(*args, **kwargs):
         return -7.0
-    for module in ("model.evaluation.metrics", "model.evaluation.evaluate"):
-        with contextlib.suppress(AttributeError, ImportError):
-            if hasattr(importlib.import_module(module), "target_rate"):
-                _patch(module, "target_rate", broken)
+    _patch("model.evaluation.metrics", "target_rate", broken)
+    _patch("model.evaluation.evaluate", "target_rate", broken)  # it imported the name
 
 
 def fingers_never_hit() -> None:
@@ -118,5 +116,4 @@ def pytest_configure(config) -> None:
     if name not in BREAKAGES:
         raise SystemExit(f"breakages: unknown LGRASP6D_BREAK={name!r}; one of {', '.join(BREAKAGES)}")
     BREAKAGES[name]()
-    config.add_cleanup(lambda: None)
     print(f"breakages: {name} applied")

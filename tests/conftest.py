@@ -147,6 +147,12 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.fixture
+def free_port() -> int:
+    """A loopback port nobody listens on (for a server the test starts, or to show a client that none is there)."""
+    return _free_port()
+
+
 class DevTools:
     """The few CDP calls the test needs, on one page target."""
 

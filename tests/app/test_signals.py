@@ -11,7 +11,6 @@ import os
 import select
 import shlex
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -25,12 +24,6 @@ from app.signals import restore_interrupt
 
 REPO = Path(__file__).resolve().parents[2]
 STOP_WITHIN_S = 5.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _listening(port: int) -> bool:
@@ -92,8 +85,8 @@ def _serve_until_listening(proc: Backgrounded, port: int, timeout: float = 240.0
 
 
 @pytest.mark.parametrize("front_end", ["viewer", "serve"])
-def test_a_backgrounded_front_end_stops_on_kill_int(front_end, tmp_path):
-    port = _free_port()
+def test_a_backgrounded_front_end_stops_on_kill_int(front_end, free_port):
+    port = free_port
     if front_end == "viewer":
         argv = [sys.executable, "-m", "app.viewer.main", "scenes", "--port", str(port), "--no-api"]
     else:

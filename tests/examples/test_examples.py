@@ -95,12 +95,8 @@ def test_view_rgbd_frame_opens_a_rendered_frame_in_the_viewer(tmp_path, synth_ro
     assert open_source(tmp_path / "frames").scene_ids() == [scene]
 
 
-def test_robot_client_waits_for_a_service_then_says_none_came():
-    import socket
-
-    with socket.socket() as s:  # a port nobody listens on
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+def test_robot_client_waits_for_a_service_then_says_none_came(free_port):
+    port = free_port
     done = _run("examples/robot_client.py", "--url", f"http://127.0.0.1:{port}", "--wait", "1.5", "--scene", SCENE,
                 "--prompt", PROMPT)
     assert done.returncode != 0 and "Traceback" not in done.stderr
