@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "sample": "detect grasps for a prompt in one scene (checked, repaired, ranked; --raw for the plain samples)",
     "eval": "evaluate a checkpoint: grasp success, CR/EMD (reference and twin-aware), CFR, IT, target and confusion rates, delivered and raw",
     "train-evaluator": "train the learned grasp evaluator on a checkpoint's own samples and store it in the checkpoint",
+    "train-matcher": "train the grounding matcher (which object a prompt names, or none) and store it in the checkpoint",
     "convert-checkpoint": "convert a checkpoint of the reference implementation into ours",
     "tables": "the model card's evaluation tables (main, sampling steps, guidance scale, fine-grained)",
     "analyze-npg": "t-SNE of grasps sampled per object with and without negative prompt guidance",

@@ -31,4 +31,5 @@ MAX_SEED = 2**31 - 1
 # Grounding ("segment, then match", model.grounding): a prompt's object is found when the matcher gives its best
 # proposal at least this probability; below it the grasps are still returned, marked as not on a found object.
 GROUNDING_CONFIDENCE = 0.5
+TARGET_PROMPT = "Grasp the object"  # the prompt of a detection on a pointed-at object when the user typed none
 GROUNDING_ALTERNATIVES = 3  # runner-up proposals reported with each grounding

@@ -17,6 +17,7 @@ from model.geometry.plane import Plane, support_plane
 from model.geometry.segments import COLOUR_TOL, colour_features, largest_part
 
 GROW_RADIUS = 0.025  # m: the demo clouds (8192 points a tabletop) keep every object connected at this link length
+RAY_RADIUS = 0.006  # m: a click picks a point this close to its ray (the cloud's 4 mm points are drawn about this wide)
 Refine = Literal["grow", "clean", "none"]
 REFINES: tuple[str, ...] = ("grow", "clean", "none")
 PALETTE = np.array([[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 48], [145, 30, 180], [70, 240, 240],
@@ -52,6 +53,22 @@ def select_in_rect(points_xyz: np.ndarray, T_world_camera: np.ndarray, fov: floa
     uv, front = project(points_xyz, T_world_camera, fov, aspect)
     lo, hi = np.minimum(screen_min, screen_max), np.maximum(screen_min, screen_max)
     return front & np.all((uv >= lo) & (uv <= hi), axis=1)
+
+
+def point_on_ray(points_xyz: np.ndarray, origin: Sequence[float], direction: Sequence[float],
+                 radius: float = RAY_RADIUS) -> int | None:
+    """The point a click's ray (world ``origin``, ``direction``) hits first: of the points within ``radius`` m of the
+    ray and in front of it, the nearest along it; None when the ray passes them all."""
+    xyz = _xyz(points_xyz)
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / max(float(np.linalg.norm(d)), 1e-12)
+    rel = xyz - np.asarray(origin, dtype=np.float64)
+    along = rel @ d
+    off = np.linalg.norm(rel - along[:, None] * d, axis=1)
+    near = np.flatnonzero((along > 0) & (off <= radius))
+    if not len(near):
+        return None
+    return int(near[np.argmin(along[near])])
 
 
 def select_in_image_box(points_xyz: np.ndarray, box: Sequence[float], fov_deg: float = FOV_DEG) -> np.ndarray:

@@ -11,6 +11,7 @@ from model.defaults import (DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_SAMPLER, DEFA
 from model.sampling.guidance import FORMS
 
 Matrix4 = list[list[float]]
+MAX_TARGET_POINTS = 1_000_000
 
 
 class DetectParams(BaseModel):
@@ -32,6 +33,13 @@ class DetectParams(BaseModel):
     raw: bool = Field(False, description="return the diffusion samples as drawn: no filtering, repair or ranking")
     oversample: int = Field(DEFAULT_OVERSAMPLE, ge=1, le=MAX_OVERSAMPLE, description="candidates sampled per returned grasp (K)")
     repair: bool = Field(True, description="try to free colliding grasps (back off, open wider, small turns)")
+    ground: bool = Field(True, description="ground the prompt: grasp the object the checkpoint's matcher finds it names, "
+                         "and say in 'grounding' when none matches")
+    target: Literal["prompt", "mask"] = Field("prompt", description="'mask': grasp the uploaded mask's object (a click or a box "
+                                              "in your own UI), whatever the prompt; 'prompt': the mask only scores")
+    target_points: list[int] | None = Field(None, max_length=MAX_TARGET_POINTS,
+                                            description="indices of the served scene's points on the object to grasp "
+                                            "(pointed at, e.g. from a click); overrides the grounding")
 
     @field_validator("prompt")
     @classmethod
@@ -47,6 +55,24 @@ class DetectParams(BaseModel):
         if any(not p or len(p) > MAX_PROMPT for p in out):
             raise ValueError(f"negative prompts must be 1..{MAX_PROMPT} characters")
         return out
+
+
+class AlternativeOut(BaseModel):
+    """A runner-up object the prompt could name."""
+
+    confidence: float
+    object_points: int
+
+
+class GroundingOut(BaseModel):
+    """Which object the grasps are for: the grounded prompt's, or the one pointed at, and how sure."""
+
+    found: bool = Field(..., description="an object here matches the prompt (always true for a pointed target); "
+                        "when false the grasps are the model's own, unrestricted, and should not be trusted")
+    confidence: float = Field(..., description="0..1: the matcher's probability for the chosen object (1 for a pointed target)")
+    object_points: int = Field(..., description="cloud points of the chosen (or best-guess) object")
+    alternatives: list[AlternativeOut] = Field(default_factory=list, description="the next candidates, best first")
+    source: str = Field("prompt", description="'prompt' (the matcher chose) or how the target was given ('mask', 'target_points')")
 
 
 class GraspOut(BaseModel):
@@ -72,6 +98,7 @@ class Timings(BaseModel):
 
     queue_ms: float
     encode_ms: float
+    ground_ms: float = Field(0.0, description="finding the prompt's object among the cloud's proposals")
     sample_ms: float
     check_ms: float
     repair_ms: float
@@ -90,6 +117,8 @@ class DetectResponse(BaseModel):
     evaluator: str | None = Field(None, description="the learned evaluator that ranked, or null (support)")
     npg: bool = Field(..., description="negative prompt guidance was used")
     guidance: str | None = Field(None, description="the guidance form and scales used, e.g. 'paper w=0.2' (null without guidance)")
+    grounding: GroundingOut | None = Field(None, description="the object grasped; null when grounding is off or the checkpoint "
+                                           "carries no matcher")
     scene_id: str | None = None
     points: int = Field(..., description="points the model saw (8192)")
 

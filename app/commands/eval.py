@@ -42,6 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the scenes of a labels-only --data such as data/real-dev: a Grasp-Anything-6D folder, clouds or frames "
         "(default: its labels.json's \"clouds\", else the source its Label-mode entries name)",
     )
+    parser.add_argument("--absent-prompts", type=int, default=0, metavar="K",
+                        help="also ground K prompts per scene that name objects it does not have (drawn from the other "
+                        "scenes' prompts, seeded by --seed) and report how often each kind is flagged as not found")
     parser.add_argument(
         "--fine-grained",
         action="store_true",
@@ -50,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.absent_prompts < 0:
+        raise LGrasp6DError(f"--absent-prompts must be >= 0, got {args.absent_prompts}")
     if args.max_pairs is not None and args.max_pairs < 1:
         raise LGrasp6DError(f"--max-pairs must be >= 1, got {args.max_pairs}")
     request = request_from_args(args)
@@ -61,7 +66,10 @@ def run(args: argparse.Namespace) -> int:
     pipeline = pipeline_from_args(args)
     pipeline.plan(replace(request, prompt="x"))  # bad settings fail before the first pair, not after a progress bar
     result = evaluate(pipeline.detector, dataset, split=split, request=request, max_pairs=args.max_pairs,
-                      fine_grained=args.fine_grained, pipeline=pipeline)
+                      fine_grained=args.fine_grained, pipeline=pipeline, absent_prompts=args.absent_prompts)
+    if args.absent_prompts and pipeline.grounder is None:
+        print("lgrasp6d eval: --absent-prompts needs a checkpoint with a grounding matcher (lgrasp6d train-matcher); "
+              "this one has none, so nothing is grounded", file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_dict()))
         return 0
@@ -84,6 +92,11 @@ def run(args: argparse.Namespace) -> int:
     if sizes["small"]["pairs"] and sizes["large"]["pairs"]:
         print(f"target rate by object size (small: under {SMALL_OBJECT_POINTS} points), delivered / raw: " + ", ".join(
             f"{k} {v['target_rate']:.3f} / {v['raw_target_rate']:.3f} ({v['pairs']} pairs)" for k, v in sizes.items()))
+    a = result.abstention
+    if a is not None:
+        share = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
+        print(f"grounding: {a['present']} present prompts, correct {share(a['present_correct'])}, flagged "
+              f"{share(a['present_flagged'])}; {a['absent']} absent prompts, flagged {share(a['absent_flagged'])}")
     for name, coll in (("delivered", result.collisions), ("raw", result.raw_collisions)):
         if coll:
             print(f"collisions, {name}: " + ", ".join(f"{k} {v:.3f}" for k, v in coll.items()))

@@ -53,6 +53,8 @@ def add_sampler_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--oversample", type=int, default=DEFAULT_OVERSAMPLE, metavar="K",
                         help=f"sample K x n candidates to deliver n from, 1..{MAX_OVERSAMPLE} (default {DEFAULT_OVERSAMPLE})")
     parser.add_argument("--no-repair", dest="repair", action="store_false", help="do not try to free colliding grasps")
+    parser.add_argument("--no-grounding", dest="ground", action="store_false",
+                        help="do not ground the prompt with the checkpoint's matcher: the model's own grasps, unrestricted")
     parser.add_argument("--no-evaluator", dest="evaluator", action="store_false",
                         help="rank by support even when the checkpoint carries a learned grasp evaluator")
     parser.add_argument("--device", choices=("cpu", "cuda"), help="default: cuda when available, else cpu")
@@ -67,7 +69,7 @@ def request_from_args(args: argparse.Namespace, prompt: str = "-") -> DetectRequ
         prompt=prompt, n=args.n, sampler=args.sampler, steps=args.steps, w=args.w, npg=args.npg,
         form_name=args.guidance, w_neg=args.w_neg, negatives=negatives,
         negative_mode=getattr(args, "negative_mode", None), seed=args.seed, raw=args.raw, oversample=args.oversample,
-        repair=args.repair, large_n=args.allow_large_n,
+        repair=args.repair, large_n=args.allow_large_n, ground=getattr(args, "ground", True),
     )
     request.check_bounds()
     return request
@@ -113,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
         kind = "raw samples" if request.raw else f"grasps ({out.passed} pass the checks)"
         print(f"{len(out.widths)} {kind} for {args.prompt!r} in {args.scene}{where} "
               f"(encode {out.timings['encode']:.3f} s, sample {out.timings['sample']:.3f} s, total {out.timings['total']:.3f} s)")
+        if out.grounding is not None:
+            print(out.grounding.readout(request.prompt) + ("" if out.grounding.found else ": the grasps are the model's own, unrestricted"))
     return 0
 
 
@@ -121,6 +125,7 @@ def delivery_json(out: Delivery) -> dict:
     return {"grasps": out.grasps(), "poses": out.poses.tolist(), "widths": out.widths.tolist(), "vectors": out.vectors.tolist(),
             "raw": out.request.raw, "candidates": int(len(out.raw.widths)), "passed": out.passed, "npg": out.npg,
             "evaluator": out.evaluator, "timings": out.timings,
+            "grounding": None if out.grounding is None else out.grounding.to_json(),
             "encode_s": out.timings["encode"], "sample_s": out.timings["sample"], "total_s": out.timings["total"]}
 
 

@@ -48,3 +48,13 @@ def instances(poses: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.nda
 def colours(labels: list[str]) -> np.ndarray:
     """``(M, 3)`` uint8 colours for per-grasp labels (keys of :data:`COLOURS`)."""
     return np.array([COLOURS[label] for label in labels], dtype=np.uint8).reshape(-1, 3)
+
+
+GREY = np.array([150, 150, 150], dtype=np.float64)
+GREYED = 0.75  # how far a greyed gripper's colour moves towards grey: its check is still readable
+
+
+def greyed(colours: np.ndarray) -> np.ndarray:
+    """``colours`` washed towards grey: grasps shown although no object matched the prompt."""
+    c = np.asarray(colours, dtype=np.float64)
+    return np.round(c + GREYED * (GREY - c)).astype(np.uint8).reshape(-1, 3)

@@ -30,10 +30,11 @@ def summary(r: Result) -> str:
     else:
         kind = (f"**{len(out.widths)} grasps delivered** from {len(out.raw.widths)} samples · {out.passed} pass the checks"
                 + (f" · {repaired} repaired" if repaired else "") + f" · ranked by {out.evaluator or 'support'}")
-    lines = [
+    lines = [] if out.grounding is None else [grounding_line(r)]
+    lines += [
         kind,
         f"{sampler} · {guidance} · seed {s.seed}",
-        f"encode {t['encode'] * 1000:.0f} ms · sample {t['sample'] * 1000:.0f} ms · checks {t['check'] * 1000:.0f} ms"
+        f"encode {t['encode'] * 1000:.0f} ms · ground {t.get('ground', 0.0) * 1000:.0f} ms · sample {t['sample'] * 1000:.0f} ms · checks {t['check'] * 1000:.0f} ms"
         f" · repair {t['repair'] * 1000:.0f} ms · score {t['score'] * 1000:.0f} ms · total {t['total'] * 1000:.0f} ms",
         " · ".join(f"{k}: {v}" for k, v in counts.items() if v),
     ]
@@ -52,6 +53,15 @@ def summary(r: Result) -> str:
     if r.compare is not None:
         lines.append(f"purple: the same seed {'without' if out.npg else 'with'} NPG")
     return "  \n".join(lines)
+
+
+def grounding_line(r: Result) -> str:
+    """Which object the grasps are for, or that nothing here matches the prompt (then the grippers are greyed)."""
+    g = r.delivery.grounding
+    line = g.readout(r.settings.prompt)
+    if not g.found:
+        return f"**{line}**: the grey grasps are the model's own guesses; point at the object to grasp it"
+    return f"**{line}**"
 
 
 def best_first_table(r: Result) -> str:

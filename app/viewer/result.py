@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from app.viewer import verdicts
+from app.viewer import glyphs, verdicts
 from app.prompt_match import match_prompt
 from app.clouds.scene_sources import ViewScene
 from model.sampling.detector import Detection, Detector
@@ -67,6 +67,25 @@ class Result:
     def support(self) -> np.ndarray:
         """How many grasps (twins counted as one) agree with each delivered grasp."""
         return self.delivery.verdicts.support
+
+    @property
+    def ungrounded(self) -> bool:
+        """The prompt was grounded and nothing in the cloud matched it: the grasps are the model's own guesses."""
+        g = self.delivery.grounding
+        return g is not None and not g.found
+
+    def colours(self) -> np.ndarray:
+        """The delivered grippers' colours: their check labels, greyed when nothing matched the prompt."""
+        c = glyphs.colours(self.labels())
+        return glyphs.greyed(c) if self.ungrounded else c
+
+    @property
+    def shown_object(self) -> np.ndarray | None:
+        """``(N,)`` per point, 0..1: the grasped object (grounded or pointed at), else the segmentation head's guess."""
+        g = self.delivery.grounding
+        if g is not None and g.mask is not None:
+            return g.mask.astype(np.float64)
+        return self.delivery.segment
 
     def labels(self) -> list[str]:
         """Each delivered grasp's check label, in delivered order (the gripper colours)."""

@@ -29,7 +29,9 @@ from app.viewer import worker
 from app.viewer.result import DetectSettings, Result, score_result
 from model.sampling.detector import Detector, Progress
 from model.sampling.diffusion import Cancelled
+from model.defaults import TARGET_PROMPT
 from model.errors import LGrasp6DError
+from model.grounding.ground import Grounding
 from model.sampling.pipeline import Pipeline
 from model.sampling.plan import DetectionPlan
 
@@ -50,6 +52,8 @@ Topic = Literal[
     "pick",         # a delivered grasp was picked: its index
     "colours",      # another panel colours the delivered grippers: (M, 3) uint8, or None for their check colours
     "labels",       # the Label panel gave the open scene its objects (masks, prompts): the updated ViewScene
+    "target",       # the object pointed at (a click or a box) changed: model.grounding.ground.Grounding | None
+    "detect",       # a panel asks for a detection with the prompt panel's current settings: None
 ]
 
 
@@ -58,6 +62,7 @@ class _Job:
     settings: DetectSettings
     plan: DetectionPlan  # the settings resolved once, before queueing
     scene: ViewScene
+    target: Grounding | None = None  # the object pointed at, grasped whatever the prompt
     cancel: threading.Event = field(default_factory=threading.Event)
     done: Future | None = None
     error: str | None = None
@@ -90,6 +95,7 @@ class ViewerSession:
         self.result: Result | None = None
         self.selected: int | None = None
         self.focus: int | None = None
+        self.pointed: Grounding | None = None  # the object the user pointed at (Target panel), grasped whatever the prompt
         self._job: _Job | None = None
         self._state_lock = threading.Lock()
         self._subscribers: dict[str, list[Callable[[Any], None]]] = defaultdict(list)
@@ -149,8 +155,9 @@ class ViewerSession:
                 self.notify("Scene failed to load", why, color="red")
             return False
         with self._state_lock:
-            self.scene, self.result, self.selected = scene, None, None
+            self.scene, self.result, self.selected, self.pointed = scene, None, None, None
         self._publish("scene", scene)
+        self._publish("target", None)
         return True
 
     def set_workspace(self, workspace: Workspace) -> bool:
@@ -165,6 +172,17 @@ class ViewerSession:
         """The object the user is looking at: highlighted, and scored against when no prompt names one."""
         self.focus = obj
         self._publish("focus", obj)
+
+    def set_target(self, mask: np.ndarray | None, source: str = "clicked object") -> None:
+        """Grasp the object of ``mask`` (over the shown points) whatever the prompt; None: back to the prompt's grounding."""
+        if mask is not None and (self.scene is None or len(mask) != len(self.scene.points)):
+            raise LGrasp6DError("a target mask must cover the open scene's points")
+        self.pointed = None if mask is None else Grounding.pointed(mask, source)
+        self._publish("target", self.pointed)
+
+    def ask_detect(self) -> None:
+        """Ask the prompt panel to detect with its current settings (the target changed)."""
+        self._publish("detect")
 
     def ask_prompt(self, prompt: str) -> None:
         """Ask the prompt panel to run ``prompt`` (a scene prompt was clicked)."""
@@ -183,9 +201,11 @@ class ViewerSession:
             why = f"**No model loaded:** {self.detector_error}"
         elif self.scene is None:
             why = "**Open a scene first.**"
-        elif not settings.prompt:
-            why = "**Type a prompt** (for example one of the scene prompts)."
+        elif not settings.prompt and self.pointed is None:
+            why = "**Type a prompt** (for example one of the scene prompts), or point at an object (Target)."
         else:
+            if not settings.prompt:
+                settings = replace(settings, prompt=TARGET_PROMPT)
             try:
                 plan = self.pipeline.plan(settings.request())
             except LGrasp6DError as exc:
@@ -193,7 +213,7 @@ class ViewerSession:
         if why is not None:
             self._publish("notice", why)
             return False
-        job = _Job(settings, plan, self.scene)
+        job = _Job(settings, plan, self.scene, self.pointed)
         with self._state_lock:
             if self._job is not None:
                 self._job.cancel.set()
@@ -235,12 +255,12 @@ class ViewerSession:
                         self._publish("progress", p)
 
                 delivery = self.pipeline.run(job.scene.points, job.plan, callback=on_step, every=max(1, job.plan.steps // 10),
-                                             cancel=job.cancel)
+                                             cancel=job.cancel, target=job.target)
                 _ = delivery.segment  # the results panel shows it: computed here, under the lock, on the compute thread
                 compare = None
                 if s.compare:
                     other = replace(s.request(), npg=not delivery.npg, negatives=(), negative_mode=None)
-                    compare = self.pipeline.run(job.scene.points, other, cancel=job.cancel)
+                    compare = self.pipeline.run(job.scene.points, other, cancel=job.cancel, target=job.target)
                 result = score_result(self.detector, job.scene, s, delivery, compare, focus=self.focus)
             with self._state_lock:
                 if not self._current(job):

@@ -19,6 +19,7 @@ from app.viewer.panels.prompt_panel import PromptPanel
 from app.viewer.panels.reach_panel import ReachPanel
 from app.viewer.panels.results_panel import ResultsPanel
 from app.viewer.panels.scene_panel import ScenePanel
+from app.viewer.panels.target_panel import TargetPanel
 from app.viewer.session import ViewerSession
 
 
@@ -38,6 +39,7 @@ class ViewerTab:
         self.session = session
         self.scenes = ScenePanel(session)
         self.prompt = PromptPanel(session)
+        self.target = TargetPanel(session)
         self.results = ResultsPanel(session)
         self.annotate = AnnotatePanel(session, review_store) if review_store is not None else None
         self.label = LabelPanel(session, labels_root) if labels_root is not None else None

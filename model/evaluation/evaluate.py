@@ -42,6 +42,7 @@ from model.evaluation.metrics import (
     success_rate,
     target_rate,
 )
+from model.evaluation.grounding_eval import abstention_summary, absent_draws, present_record
 from model.sampling.pipeline import Pipeline
 from model.sampling.plan import DetectRequest
 from model.io.splits import Split, split_ids
@@ -116,6 +117,8 @@ class EvalResult:
     collisions: dict[str, float] = field(default_factory=dict)
     raw_collisions: dict[str, float] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
+    abstention: dict[str, Any] | None = None  # grounding rates, present and absent prompts (a checkpoint with a matcher)
+    absent_records: list[dict[str, Any]] = field(default_factory=list)
 
     def by_size(self) -> dict[str, dict[str, float | int | None]]:
         """Target rate and grasp success, delivered and raw, of small objects (mask under
@@ -135,7 +138,8 @@ class EvalResult:
         return {**self.metrics, "collisions": dict(self.collisions),
                 "raw": {**self.raw, "collisions": dict(self.raw_collisions)},
                 "pairs": self.pairs, "pairs_per_metric": dict(self.pairs_per_metric),
-                "skipped_scenes": dict(self.skipped_scenes), "by_size": self.by_size(), **self.settings}
+                "skipped_scenes": dict(self.skipped_scenes), "by_size": self.by_size(), "abstention": self.abstention,
+                **self.settings}
 
 
 def detection_metrics(
@@ -225,12 +229,15 @@ def evaluate(
     progress: bool | None = None,
     on_pair: Callable[[dict[str, Any]], None] | None = None,
     pipeline: Pipeline | None = None,
+    absent_prompts: int = 0,
 ) -> EvalResult:
     """Run the detection pipeline per pair (each pair seeded with ``request.seed``) and average raw and delivered metrics.
 
     ``request``'s prompt is replaced by each pair's. Ground truth only scores: the pipeline never
     sees it. ``progress=None`` shows a tqdm bar on stderr when it is a terminal; ``on_pair``
-    receives each pair's record (scene, object, prompt, delivered metrics, ``"raw"``) as it finishes.
+    receives each pair's record (scene, object, prompt, delivered metrics, ``"raw"``, ``"grounding"``) as it finishes.
+    ``absent_prompts`` K: per evaluated scene, K prompts of other scenes that name none of its objects
+    are grounded (grounding only: what a user is told, not grasps) to measure abstention.
     """
     request = request or DetectRequest(prompt="-")
     pipeline = pipeline or Pipeline(detector)
@@ -258,7 +265,8 @@ def evaluate(
         delivered.add(values)
         raw.add(raw_values)
         record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values, "passed": out.passed,
-                  "raw": raw_values}
+                  "raw": raw_values,
+                  "grounding": None if out.grounding is None else present_record(out.grounding, masks.get(pair.obj))}
         if pair.obj in masks:
             record["mask_points"] = int(np.count_nonzero(masks[pair.obj]))
         records.append(record)
@@ -267,11 +275,28 @@ def evaluate(
         if delivered.counts["success_rate"]:
             bar.set_postfix(success=f"{delivered.mean('success_rate'):.3f}", raw=f"{raw.mean('success_rate'):.3f}")
     bar.close()
+    absent = _absent_records(pipeline, dataset, pairs, absent_prompts, request.seed) if absent_prompts and pipeline.grounder else []
+    present = [r["grounding"] for r in records if r["grounding"] is not None and r["grounding"]["source"] == "prompt"]
+    abstention = abstention_summary(present, absent) if pipeline.grounder is not None and request.ground else None
     settings = {"npg": npg, "guidance": form.name if npg else None, "w": form.w if npg else None,
                 "w_neg": form.w_neg if npg else None, "sampler": request.sampler,
                 "steps": plan.steps,
                 "n": request.n, "seed": request.seed, "raw_only": request.raw,
                 "oversample": 1 if request.raw else request.oversample, "repair": request.repair and not request.raw,
-                "evaluator": None if request.raw else pipeline.evaluator_name}
+                "evaluator": None if request.raw else pipeline.evaluator_name,
+                "grounding": pipeline.grounder is not None and request.ground, "absent_prompts": absent_prompts}
     return EvalResult(delivered.means(), len(pairs), dict(delivered.counts), skipped, records, raw.means(),
-                      delivered.collisions(), raw.collisions(), settings)
+                      delivered.collisions(), raw.collisions(), settings, abstention, absent)
+
+
+def _absent_records(pipeline: Pipeline, dataset: Dataset, pairs: list[EvalPair], k: int, seed: int) -> list[dict[str, Any]]:
+    """Each evaluated scene grounded with ``k`` prompts that name none of its objects (from the other scenes' prompts)."""
+    scenes = list(dict.fromkeys(p.scene_id for p in pairs))
+    prompts = {sid: list(dataset.load_prompts(sid) or []) for sid in scenes}
+    draws = absent_draws([p for ps in prompts.values() for p in ps], list(prompts.items()), k, seed)
+    out = []
+    for sid in tqdm(scenes, desc="absent prompts", unit="scene", file=sys.stderr, disable=not sys.stderr.isatty()):
+        points = dataset.load_points(sid) if draws[sid] else None
+        for prompt in draws[sid]:
+            out.append({"scene": sid, "prompt": prompt, **pipeline.ground(points, prompt).to_json()})
+    return out

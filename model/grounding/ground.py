@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from model.defaults import GROUNDING_ALTERNATIVES, GROUNDING_CONFIDENCE
+from model.errors import InputError
 from model.grounding.colour_words import colour_pair_features
 from model.grounding.features import proposal_features, srgb_to_lab
 from model.grounding.matcher import GroundingModel
@@ -31,6 +32,15 @@ class Grounding:
     confidence: float  # the best proposal's probability (0..1); *none* wins when it is highest
     mask: np.ndarray | None  # (N,) bool: the chosen proposal (also when not found: the best guess)
     alternatives: tuple[tuple[float, int], ...]  # (confidence, points) of the next proposals, best first
+    source: str = "prompt"  # "prompt": the matcher chose it; otherwise what the user pointed with ("clicked object", "mask")
+
+    @classmethod
+    def pointed(cls, mask: np.ndarray, source: str = "mask") -> Grounding:
+        """The object the user pointed at (a click, a box, an uploaded mask): found, with certainty."""
+        mask = np.asarray(mask, bool).reshape(-1)
+        if not mask.any():
+            raise InputError("the target mask selects no point of the cloud")
+        return cls(True, 1.0, mask.copy(), (), source)
 
     @property
     def object_points(self) -> int:
@@ -39,10 +49,13 @@ class Grounding:
     def to_json(self) -> dict[str, Any]:
         """What the API, ``sample --json`` and ``eval`` report."""
         return {"found": self.found, "confidence": round(self.confidence, 4), "object_points": self.object_points,
-                "alternatives": [{"confidence": round(c, 4), "object_points": n} for c, n in self.alternatives]}
+                "alternatives": [{"confidence": round(c, 4), "object_points": n} for c, n in self.alternatives],
+                "source": self.source}
 
     def readout(self, prompt: str) -> str:
         """One line for the viewer: what was found, or that nothing matches."""
+        if self.source != "prompt":
+            return f"target: {self.source} ({self.object_points} points)"
         if self.found:
             return f"target: {self.object_points} points match {prompt!r} (confidence {self.confidence:.2f})"
         return f"no object here matches {prompt!r} (best {self.confidence:.2f})"

@@ -76,11 +76,28 @@ class GroundingModel:
         best = int(np.argmax(p))
         return Match(None if best == len(feats) else best, float(p[best]), p[:-1])
 
+    def to_payload(self) -> dict:
+        """What a checkpoint stores under ``"grounding"`` (plain containers and tensors; loads with ``weights_only``)."""
+        return {"format": FORMAT, "features": list(FEATURES) + list(PAIR_FEATURES), "text_dim": self.net.text_dim,
+                "hidden": self.net.hidden, "state": {k: v.detach().cpu() for k, v in self.net.state_dict().items()},
+                "info": dict(self.info)}
+
+    @classmethod
+    def from_payload(cls, payload: dict) -> GroundingModel:
+        """Rebuild from :meth:`to_payload`'s dict; ValueError when it is another format or other features."""
+        if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+            raise ValueError(f"not a matcher file ({FORMAT})")
+        if payload.get("features") != list(FEATURES) + list(PAIR_FEATURES):
+            raise ValueError("trained on other proposal features than this version computes")
+        net = Matcher(int(payload["text_dim"]), N_FEATURES, int(payload["hidden"]))
+        net.load_state_dict(payload["state"])
+        return cls(net, dict(payload.get("info", {})))
+
     def save(self, path: str | os.PathLike) -> Path:
+        """A matcher file of its own (training's output; a checkpoint carries it with ``lgrasp6d train-matcher``)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        torch.save({"format": FORMAT, "features": list(FEATURES) + list(PAIR_FEATURES), "text_dim": self.net.text_dim, "hidden": self.net.hidden,
-                    "state": self.net.state_dict(), "info": self.info}, path)
+        torch.save(self.to_payload(), path)
         return path
 
     @classmethod
@@ -89,10 +106,7 @@ class GroundingModel:
             payload = torch.load(Path(path), map_location="cpu", weights_only=True)
         except Exception as exc:  # a damaged or foreign file
             raise CheckpointError(f"{path}: not a readable matcher file ({type(exc).__name__})") from None
-        if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-            raise CheckpointError(f"{path}: not a matcher file ({FORMAT})")
-        if payload.get("features") != list(FEATURES) + list(PAIR_FEATURES):
-            raise CheckpointError(f"{path}: trained on other proposal features than this version computes")
-        net = Matcher(int(payload["text_dim"]), N_FEATURES, int(payload["hidden"]))
-        net.load_state_dict(payload["state"])
-        return cls(net, dict(payload.get("info", {})))
+        try:
+            return cls.from_payload(payload)
+        except (ValueError, RuntimeError, KeyError, TypeError) as exc:
+            raise CheckpointError(f"{path}: {exc}") from None

@@ -4,7 +4,8 @@ A checkpoint is a ``torch.save`` of plain containers and tensors only, so it loa
 ``weights_only=True`` (no code runs). It carries ``format`` (this module's version), the model
 config, the text-encoder name and the training step; loading checks all three and says what is
 wrong in one line. An optional ``"evaluator"`` entry holds the learned grasp evaluator that ranks
-the detection pipeline's candidates (``model.network.evaluator``). Writes are atomic: an interrupted save leaves the previous file intact.
+the detection pipeline's candidates (``model.network.evaluator``); an optional ``"grounding"`` entry
+the matcher that finds the named object among the cloud's proposals (``model.grounding``). Writes are atomic: an interrupted save leaves the previous file intact.
 """
 
 from __future__ import annotations
@@ -75,8 +76,18 @@ def with_evaluator(src: str | os.PathLike, dst: str | os.PathLike, evaluator: di
 
     The grasp model's fields are copied unchanged; a previous evaluator is replaced.
     """
+    return with_part(src, dst, "evaluator", evaluator)
+
+
+def with_grounding(src: str | os.PathLike, dst: str | os.PathLike, grounding: dict[str, Any]) -> Path:
+    """Write ``src``'s checkpoint to ``dst`` carrying the grounding matcher ``grounding`` (``GroundingModel.to_payload()``)."""
+    return with_part(src, dst, "grounding", grounding)
+
+
+def with_part(src: str | os.PathLike, dst: str | os.PathLike, key: str, part: dict[str, Any]) -> Path:
+    """``src``'s checkpoint written to ``dst`` (atomically) with ``part`` under ``key``, everything else unchanged."""
     payload = load_checkpoint(src)
-    payload["evaluator"] = evaluator
+    payload[key] = part
     dst = Path(dst)
     write_atomic(dst, lambda fh: torch.save(payload, fh))
     return dst

@@ -59,6 +59,8 @@ from model.errors import InputError, first_line
 from model.sampling.guidance import GuidanceForm, guidance_form
 from model.sampling.plan import DetectionPlan, ModelTraits, plan_detection, progress_interval, prompt_text
 from model.network.evaluator import GraspEvaluator
+from model.grounding.matcher import GroundingModel
+from model.sampling.carried import carried_parts
 from model.geometry.grasp import MAX_WIDTH, REPRESENTATIONS, TRANSLATION_SCALE, centred_to_poses, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
 from model.network.network import LGrasp6DNet, SceneContext, anchor_mode
 from model.network.pointnet2 import SA1
@@ -208,6 +210,7 @@ class Detector:
         default_npg: bool = True,
         default_form: GuidanceForm | None = None,
         evaluator: GraspEvaluator | None = None,
+        grounding: GroundingModel | None = None,
     ) -> None:
         if width_convention not in WIDTH_CONVENTIONS:
             raise InputError(f"unknown width convention {width_convention!r}")
@@ -229,6 +232,7 @@ class Detector:
         self.evaluator = evaluator  # the learned grasp evaluator the checkpoint carries, if any
         if evaluator is not None:
             evaluator.net.to(self.device)
+        self.grounding = grounding  # the matcher that names the prompt's object among the cloud's proposals, if carried
         self.checkpoint = checkpoint
 
     @classmethod
@@ -283,17 +287,10 @@ class Detector:
             form = guidance_form(sampling.get("guidance"), sampling.get("w"), sampling.get("w_neg"))
         except (InputError, TypeError, ValueError) as exc:
             raise CheckpointError(f"{path}: sampling's guidance does not apply ({first_line(exc)})") from None
-        evaluator = None
-        if payload.get("evaluator") is not None:
-            try:
-                evaluator = GraspEvaluator.from_payload(payload["evaluator"])
-            except (ValueError, RuntimeError, KeyError, TypeError) as exc:
-                raise CheckpointError(f"{path}: its grasp evaluator does not load ({first_line(exc)[:200]})") from None
-            if evaluator.net.config.text_dim != dim:
-                raise CheckpointError(f"{path}: its grasp evaluator is {evaluator.net.config.text_dim}-D, the model {dim}-D")
+        evaluator, grounding = carried_parts(path, payload, dim)
         return cls(net, schedule, text_encoder, width_convention=width, device=dev, checkpoint=str(path),
                    representation=representation, eps_clip=None if eps_clip is None else float(eps_clip),
-                   default_npg=default_npg, default_form=form, evaluator=evaluator)
+                   default_npg=default_npg, default_form=form, evaluator=evaluator, grounding=grounding)
 
     @property
     def traits(self) -> ModelTraits:
@@ -401,8 +398,11 @@ class Detector:
         callback: ProgressCallback | None = None,
         every: int = 1,
         cancel: threading.Event | None = None,
+        target: torch.Tensor | None = None,
     ) -> Detection:
         """Draw ``plan.samples`` grasps for the encoded ``scene`` as ``plan`` says (resolved: nothing is re-checked).
+
+        ``target``: the fine centroids to grasp (:func:`model.sampling.target.centroid_target`), for a segmenting checkpoint.
 
         ``negatives`` are prompts *not* to grasp, used by ``negative_mode`` ``"user"`` (instead of the
         learned ``t~``) or ``"both"`` (beside it), one branch each; see :mod:`model.sampling.diffusion`.
@@ -434,7 +434,9 @@ class Detector:
 
             g = sample(self.net, self.schedule, context, text, plan.samples, sampler=plan.sampler, times=plan.times,
                        form=plan.form, npg=plan.npg, negative_mode=plan.negative_mode, user_negatives=users,
-                       eps_clip=self.eps_clip, generator=generator, callback=step_callback, every=every, cancel=cancel)
+                       eps_clip=self.eps_clip, generator=generator, callback=step_callback, every=every, cancel=cancel,
+                       target=target)
             poses, widths, vectors = self._to_grasps(g, origin)
         end = time.perf_counter()
         return Detection(poses, widths, vectors, encoded - start, end - encoded, end - start, negative)
+

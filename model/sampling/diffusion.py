@@ -49,6 +49,7 @@ Convention = Literal["paper", "reference"]
 NegativeMode = Literal["learned", "user", "both"]
 NEGATIVE_MODES: tuple[NegativeMode, ...] = ("learned", "user", "both")
 StepCallback = Callable[[int, int, torch.Tensor], "bool | None"]
+TARGET_LOGIT = 8.0  # a chosen target's centroids: sigmoid(8) ~ 1 inside, sigmoid(-16) ~ 1e-7 outside
 
 
 class Cancelled(LGrasp6DError):
@@ -212,7 +213,7 @@ class GuidedEps:
     """The guided noise for one scene: every branch in one batch, combined by the guidance form."""
 
     def __init__(self, net: LGrasp6DNet, context: SceneContext, branches: BranchEmbeddings, form: GuidanceForm,
-                 eps_clip: float | None = None):
+                 eps_clip: float | None = None, target: torch.Tensor | None = None):
         self.net, self.context, self.form, self.eps_clip = net, context, form, eps_clip
         text = branches.text.view(1, -1)
         if branches.negatives is None:
@@ -224,6 +225,9 @@ class GuidedEps:
         # a segmenting network labels the fine centroids once per branch text, not at every step
         segmenting = getattr(net, "segment", False)  # duck-typed noise predictors (tests, analytic models) have none
         self.segment = net.segment_logits(context, self.texts.unsqueeze(0)) if segmenting else None  # (1, branches, m)
+        if target is not None and self.segment is not None:  # the prompt's branch grasps the target's centroids only
+            row = 1 if self.k and form.needs_null else 0
+            self.segment[0, row] = torch.where(target.to(self.segment.device), TARGET_LOGIT, -2 * TARGET_LOGIT)
 
     def __call__(self, g: torch.Tensor, t: int) -> torch.Tensor:
         n = g.shape[0]
@@ -273,8 +277,13 @@ def sample(
     callback: StepCallback | None = None,
     every: int = 1,
     cancel: threading.Event | None = None,
+    target: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Sample ``n`` grasp vectors ``(n, 7)`` for one scene (``context`` from ``net.encode_scene``).
+
+    ``target`` ``(m,)`` bool over a segmenting network's fine centroids: the object to grasp, as the
+    grounding or the user chose it; the prompt's segmentation is replaced by it, so the anchor puts
+    grasps on it alone (the diffusion model still draws them; other networks ignore it).
 
     ``times``: the diffusion steps to visit as a plan resolved them (:mod:`model.sampling.plan`); without
     it, :func:`sampler_times` of ``sampler`` and ``steps`` (DDPM all T; DDIM ``steps``, default
@@ -295,6 +304,7 @@ def sample(
         branch_embeddings(net, context, text.to(device), npg=npg, negative_mode=negative_mode, user_negatives=user_negatives),
         form if form is not None else GuidanceForm(),
         eps_clip,
+        target,
     )
     g = gaussian((n, GRASP_DIM), generator, device)
     for i, t in enumerate(times):

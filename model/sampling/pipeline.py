@@ -34,9 +34,12 @@ from typing import Any
 
 import numpy as np
 
+from model.errors import InputError
+from model.grounding.ground import Grounder, Grounding
 from model.sampling.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points, _digest
 from model.sampling.guidance import GuidanceForm
 from model.sampling.plan import DetectionPlan, DetectRequest, progress_interval
+from model.sampling.target import centroid_target
 from model.geometry.grasp import MAX_WIDTH, poses_to_vectors, twin_distance_matrix
 from model.geometry.gripper import grasp_checks
 
@@ -124,6 +127,7 @@ class Delivery:
     form: GuidanceForm | None = None  # the guidance form and scales used (None without NPG)
     segmenter: Callable[[], np.ndarray] | None = field(default=None, repr=False)  # a segmenting checkpoint's head
     steps: int = 0  # denoising steps the sampler ran
+    grounding: Grounding | None = None  # the object grasped: the matcher's choice or the user's target (None: neither)
 
     @cached_property
     def segment(self) -> np.ndarray | None:
@@ -248,9 +252,14 @@ def support(vectors: np.ndarray, radius: float = SUPPORT_RADIUS) -> np.ndarray:
     return (twin_distance_matrix(v, v) < radius).sum(1) - 1
 
 
-def deliver_order(passed: np.ndarray, score: np.ndarray, n: int) -> np.ndarray:
-    """Stage 5: indices of the ``n`` grasps to return: passing ones by score, then the best failing ones."""
-    order = np.lexsort((-np.asarray(score, float), ~np.asarray(passed, bool)))
+def deliver_order(passed: np.ndarray, score: np.ndarray, n: int, on_target: np.ndarray | None = None) -> np.ndarray:
+    """Stage 5: indices of the ``n`` grasps to return: passing ones by score, then the best failing ones.
+
+    ``on_target``: which grasps hold points of the grounded object; among the passing ones those come first.
+    """
+    passed = np.asarray(passed, bool)
+    first = passed if on_target is None else passed & np.asarray(on_target, bool)
+    order = np.lexsort((-np.asarray(score, float), ~passed, ~first))
     return order[:n]
 
 
@@ -261,6 +270,7 @@ class Pipeline:
     def __init__(self, detector: Detector, cache_size: int = SCENE_CACHE_SIZE) -> None:
         self.detector = detector
         self.scenes = SceneCache(cache_size)
+        self.grounder = None if detector.grounding is None else Grounder(detector.grounding)
 
     @property
     def evaluator_name(self) -> str | None:
@@ -279,11 +289,14 @@ class Pipeline:
         callback: ProgressCallback | None = None,
         every: int = 1,
         cancel: threading.Event | None = None,
+        target: Grounding | None = None,
     ) -> Delivery:
         """Detect, check, repair, score and deliver ``request.n`` grasps for ``points`` ``(N, 6)``.
 
         ``job``: a request, or the plan :meth:`plan` made of one (a front end that checked the
-        request before queueing it passes that, so nothing is resolved twice).
+        request before queueing it passes that, so nothing is resolved twice). ``target``: the
+        object the user pointed at (:meth:`Grounding.pointed`); without it, and with ``request.ground``,
+        the checkpoint's matcher grounds the prompt (:meth:`ground`).
         """
         start = time.perf_counter()
         plan = self.plan(job) if isinstance(job, DetectRequest) else job
@@ -294,7 +307,13 @@ class Pipeline:
         pts = _check_points(points)
         scene = self.scenes.get(self.detector, pts, plan.seed)
         t_enc = time.perf_counter()
-        raw = self.detector.run(plan, scene, callback=callback, every=every, cancel=cancel)
+        grounding = target if target is not None else (self.ground(pts, plan.prompt) if request.ground else None)
+        if grounding is not None and grounding.mask is not None and len(grounding.mask) != len(pts):
+            raise InputError(f"the target mask has {len(grounding.mask)} entries, the cloud {len(pts)} points")
+        chosen = grounding.mask if grounding is not None and grounding.found else None
+        centroids = None if chosen is None or not self.detector.net.segment else centroid_target(pts, chosen, scene)
+        t_ground = time.perf_counter()
+        raw = self.detector.run(plan, scene, callback=callback, every=every, cancel=cancel, target=centroids)
         t_sample = time.perf_counter()
         xyz = pts[:, :3].astype(np.float64)
         collides, held = check(xyz, raw.poses, raw.widths)
@@ -315,16 +334,25 @@ class Pipeline:
             ok = np.nonzero(passed)[0]
             probs[ok] = evaluator.predict(scene.context, text, xyz, pts[:, 3:6], poses[ok], widths[ok])
             score = np.where(passed, probs, score)
-        order = np.arange(len(widths)) if request.raw else deliver_order(passed, score, request.n)
+        on_target = None if chosen is None or request.raw else grasp_checks(xyz[chosen], poses, widths)[1] >= MIN_HELD_POINTS
+        order = np.arange(len(widths)) if request.raw else deliver_order(passed, score, request.n, on_target)
         t_score = time.perf_counter()
         verdicts = Verdicts(collides[order], held[order], passed[order], np.asarray(score, float)[order], sup[order],
                             [names[i] for i in order], None if probs is None else probs[order])
-        timings = {"encode": t_enc - start + raw.encode_s, "sample": raw.sample_s, "check": t_check - t_sample,
+        timings = {"encode": t_enc - start + raw.encode_s, "ground": t_ground - t_enc, "sample": raw.sample_s, "check": t_check - t_sample,
                    "repair": t_repair - t_check, "score": t_score - t_repair, "total": t_score - start}
         segmenter = (partial(self.detector.segment, pts, plan.prompt, seed=plan.seed, scene=scene)
                      if self.detector.net.segment else None)
         return Delivery(request, plan.npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
-                        None if request.raw or evaluator is None else evaluator.name, plan.guided_form, segmenter, plan.steps)
+                        None if request.raw or evaluator is None else evaluator.name, plan.guided_form, segmenter, plan.steps,
+                        grounding)
+
+    def ground(self, points: np.ndarray, prompt: str) -> Grounding | None:
+        """The object ``prompt`` names among ``points``' proposals, by the checkpoint's matcher (None: it carries none)."""
+        if self.grounder is None:
+            return None
+        text = self.detector.encode_text([prompt])[0].float().cpu().numpy()
+        return self.grounder.ground(points, prompt, text)
 
 
 

@@ -173,6 +173,7 @@ class DetectRequest:
     oversample: int = DEFAULT_OVERSAMPLE
     repair: bool = True
     large_n: bool = False  # n up to MAX_GRASPS_LARGE: the commands' --allow-large-n, never the API's
+    ground: bool = True  # ground the prompt with the checkpoint's matcher (when it carries one) and grasp that object
 
     def check_bounds(self) -> None:
         """Refuse a request outside the limits every front end shares (one-line InputError), before any model is loaded."""

@@ -13,6 +13,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import json
+import os
+from pathlib import Path
+
 import numpy as np
 import torch
 
@@ -20,9 +24,9 @@ from model.grounding.absent import AbsentPrompts
 from model.grounding.colour_words import colour_pair_features
 from model.grounding.features import proposal_features, srgb_to_lab
 from model.grounding.matcher import HIDDEN, N_PAIR, GroundingModel, Matcher
+from model.evaluation.grounding_eval import MATCH_IOU
 from model.grounding.proposals import overlaps, propose
 
-MATCH_IOU = 0.5
 ABSENT_PER_SCENE = 3
 
 
@@ -70,6 +74,30 @@ def build_data(dataset, scene_ids: Sequence[str], rng: np.random.Generator, abse
         if progress is not None:
             progress(1)
     return data
+
+
+def save_data(data: MatcherData, path: str | os.PathLike) -> Path:
+    """``data`` without its masks (training does not read them) as one ``.npz``: a second run skips the proposals."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    examples = json.dumps({"scenes": data.scene_ids, "examples": [[s, p, list(t)] for s, p, t in data.examples]})
+    np.savez_compressed(path, feats=np.concatenate(data.feats) if data.feats else np.zeros((0, 0)),
+                        feat_counts=np.array([len(f) for f in data.feats], np.int64),
+                        pairs=np.concatenate(data.pairs) if data.pairs else np.zeros((0, 0)),
+                        examples=np.frombuffer(examples.encode(), np.uint8))
+    return path
+
+
+def load_data(path: str | os.PathLike) -> MatcherData:
+    """What :func:`save_data` wrote (masks empty)."""
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(z["examples"].tobytes().decode())
+        counts = z["feat_counts"]
+        feats = np.split(z["feats"], np.cumsum(counts)[:-1]) if len(counts) else []
+        examples = [(int(s), str(p), tuple(int(k) for k in t)) for s, p, t in meta["examples"]]
+        pair_counts = [len(feats[s]) for s, _, _ in examples]
+        pairs = np.split(z["pairs"], np.cumsum(pair_counts)[:-1]) if examples else []
+    return MatcherData(list(feats), [], list(meta["scenes"]), examples, list(pairs))
 
 
 def _batch(data: MatcherData, rows: Sequence[int], text: dict[str, np.ndarray]):

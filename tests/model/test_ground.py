@@ -52,5 +52,6 @@ def test_the_named_box_is_found_and_an_absent_object_is_not():
 def test_the_report_is_plain_json():
     g = Grounding(False, 0.123456, np.array([True, False, True]), ((0.05, 40), (0.01, 12)))
     assert g.to_json() == {"found": False, "confidence": 0.1235, "object_points": 2,
-                           "alternatives": [{"confidence": 0.05, "object_points": 40}, {"confidence": 0.01, "object_points": 12}]}
+                           "alternatives": [{"confidence": 0.05, "object_points": 40}, {"confidence": 0.01, "object_points": 12}],
+                           "source": "prompt"}
     assert Grounding(False, 0.0, None, ()).to_json()["object_points"] == 0

@@ -136,7 +136,7 @@ def test_delivery_is_n_grasps_passing_first_with_reasons(pipeline, scene):
     np.testing.assert_array_equal(v.passed, ~collides & (held >= 1))
     for i, g in enumerate(out.grasps()):
         assert g["reason"].startswith("ok") == g["passed"] and g["rank"] == i + 1
-    assert set(out.timings) == {"encode", "sample", "check", "repair", "score", "total"}
+    assert set(out.timings) == {"encode", "ground", "sample", "check", "repair", "score", "total"}
 
 
 def test_raw_returns_the_samples_as_drawn(pipeline, scene):

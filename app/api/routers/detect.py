@@ -16,16 +16,18 @@ from app.api.state import ServiceState
 from app.prompt_match import match_prompt
 from model.errors import InputError
 from model.evaluation.metrics import grasp_landing
+from model.grounding.ground import Grounding
 from model.sampling.pipeline import Delivery
 from model.sampling.plan import DetectRequest
 
 router = APIRouter(tags=["detect"])
 GRASP_KEYS = ("rank", "pose", "width", "collision", "held_points", "passed", "score", "evaluator", "repair", "reason", "support")
-TIMED = ("encode", "sample", "check", "repair", "score", "total")
+TIMED = ("encode", "ground", "sample", "check", "repair", "score", "total")
 
 
 async def _params_and_points(state: ServiceState, request: Request) -> tuple[DetectParams, np.ndarray, np.ndarray | None]:
-    """The parameters, the model-input points, and the target's mask when one is known (scoring only)."""
+    """The parameters, the model-input points, and the target's mask when one is known (an upload's ``mask``
+    part, or the served scene's label for the prompt: it scores; an uploaded one is grasped with ``target="mask"``)."""
     ctype = request.headers.get("content-type", "")
     try:
         if ctype.startswith("multipart/form-data"):
@@ -64,7 +66,7 @@ DETECT_BODY = {"requestBody": {"required": True, "content": {
         "depth": {**_BINARY, "description": "16-bit PNG in millimetres, or float .npy in metres"},
         "intrinsics": {"type": "string", "description": 'JSON {"fx", "fy", "cx", "cy"} in pixels (with depth)'},
         "rgb": {**_BINARY, "description": "colour image of the depth's size"},
-        "mask": {**_BINARY, "description": "target mask of the depth's size (scoring only)"},
+        "mask": {**_BINARY, "description": "the object's mask, of the depth's size: it scores the grasps, and with target 'mask' they are for it"},
     }}},
 }}}
 
@@ -76,16 +78,17 @@ async def detect(request: Request, state: State) -> DetectResponse:
     if state.detector is None:
         raise HTTPException(503, f"no model loaded: {state.detector_error}")
     params, points, mask = await _params_and_points(state, request)
+    pointed = _pointed(params, points, mask)
     job_request = DetectRequest(
         prompt=params.prompt, n=params.n, sampler=params.sampler, steps=None if params.sampler == "ddpm" else params.steps,
         w=params.w, npg=params.npg, form_name=params.guidance, w_neg=params.w_neg, negatives=tuple(params.negatives),
-        seed=params.seed, raw=params.raw, oversample=params.oversample, repair=params.repair,
+        seed=params.seed, raw=params.raw, oversample=params.oversample, repair=params.repair, ground=params.ground,
     )
     plan = state.pipeline.plan(job_request)
 
     def job() -> tuple[float, Delivery]:
         started = time.perf_counter()
-        return started, state.pipeline.run(points, plan)
+        return started, state.pipeline.run(points, plan, target=pointed)
 
     fut, queued = state.queue.submit(job)
     started, out = await asyncio.wrap_future(fut)
@@ -105,4 +108,21 @@ async def detect(request: Request, state: State) -> DetectResponse:
     return DetectResponse(grasps=grasps, timings=timings, scene_id=params.scene_id, points=int(points.shape[0]),
                           raw=job_request.raw, candidates=int(len(out.raw.widths)), passed=out.passed,
                           evaluator=out.evaluator, npg=out.npg,
-                          guidance=None if out.form is None else out.form.describe())
+                          guidance=None if out.form is None else out.form.describe(),
+                          grounding=None if out.grounding is None else out.grounding.to_json())
+
+
+def _pointed(params: DetectParams, points: np.ndarray, mask: np.ndarray | None) -> Grounding | None:
+    """The object the caller pointed at: the uploaded mask with ``target="mask"``, or ``target_points`` of a served scene."""
+    if params.target == "mask":
+        if mask is None or params.scene_id is not None:
+            raise InputError("target 'mask' grasps an uploaded capture's 'mask' part: upload one (multipart), or send target_points")
+        return Grounding.pointed(np.asarray(mask, bool), "mask")
+    if params.target_points is not None:
+        index = np.asarray(params.target_points, np.int64)
+        if index.size == 0 or index.min() < 0 or index.max() >= len(points):
+            raise InputError(f"target_points must be indices of the cloud's {len(points)} points")
+        chosen = np.zeros(len(points), bool)
+        chosen[index] = True
+        return Grounding.pointed(chosen, "target_points")
+    return None

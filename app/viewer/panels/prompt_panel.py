@@ -60,6 +60,7 @@ class PromptPanel:
         for handle in (self.npg, self.w, self.w_neg, self.compare, self.raw):
             handle.on_update(lambda _: self._resample())
         session.subscribe("prompt", self._asked)
+        session.subscribe("detect", lambda _: self.detect())
         session.subscribe("job", self._job_changed)
         session.subscribe("progress", self._progressed)
 

@@ -1,8 +1,9 @@
 """The Results panel: the grippers as they denoise and land, the readout, the best-first list, export.
 
 Delivered grippers are coloured by their checks (or by another panel through the session's
-``colours`` feed, e.g. reachability); a click picks one, and the panel shows its details. With a
-segmenting checkpoint, "Show segmentation" marks the points its head gives to the named object.
+``colours`` feed, e.g. reachability), greyed when no object matched the prompt; a click picks one,
+and the panel shows its details. "Show target object" marks the object the grasps are for (the
+grounded or pointed-at one; else a segmenting checkpoint's head's guess).
 """
 
 from __future__ import annotations
@@ -35,9 +36,9 @@ class ResultsPanel:
             self.grasp_info = gui.add_markdown("")
             self.grasp_list = gui.add_markdown("")
             self.show_segment = gui.add_checkbox(
-                "Show segmentation", initial_value=False, disabled=True,
-                hint="the points the checkpoint's segmentation head gives to the named object (p > 0.5): "
-                     "where it lets grasps land")
+                "Show target object", initial_value=False, disabled=True,
+                hint="the object the grasps are for: the one the prompt was grounded in or you pointed at "
+                     "(else the segmentation head's points, p > 0.5)")
             self.export_json = gui.add_button("Export JSON", disabled=True)
             self.export_npz = gui.add_button("Export NPZ", disabled=True)
         self.export_json.on_click(lambda _: self.export("json"))
@@ -83,7 +84,7 @@ class ResultsPanel:
     def _show(self, result: Result) -> None:
         self.denoising.remove()
         det = result.detection
-        self.detected.show(det.poses, det.widths, glyphs.colours(result.labels()))
+        self.detected.show(det.poses, det.widths, result.colours())
         if result.compare is not None:
             c = result.compare
             self.compared.show(c.poses, c.widths, glyphs.colours(["compare"] * len(c.widths)))
@@ -93,7 +94,7 @@ class ResultsPanel:
         self.grasp_list.content = readouts.best_first_table(result)
         self.grasp_info.content = CLICK_HINT
         self.export_json.disabled = self.export_npz.disabled = False
-        self._segment = result.delivery.segment
+        self._segment = result.shown_object
         self.show_segment.disabled = self._segment is None
         self._draw_segment()
 
@@ -121,7 +122,7 @@ class ResultsPanel:
     def _recolour(self, colours: np.ndarray | None) -> None:
         r = self.session.result
         if r is not None:
-            self.detected.recolour(glyphs.colours(r.labels()) if colours is None else colours)
+            self.detected.recolour(r.colours() if colours is None else colours)
 
     def export(self, fmt: str) -> tuple[str, bytes] | None:
         """Send the ranked list to the browser as a download; ``(name, bytes)``, or None with the reason shown."""

@@ -75,7 +75,7 @@ def test_detect_a_scene_ranked_with_flags_and_base_poses(client):
     g = body["grasps"][0]
     assert np.array(g["pose"]).shape == (4, 4) and g["target"] is not None
     assert np.allclose(np.array(g["pose_base"]), DEFAULT_T_BASE_CAMERA @ np.array(g["pose"]))
-    assert set(body["timings"]) == {"queue_ms", "encode_ms", "sample_ms", "check_ms", "repair_ms", "score_ms", "total_ms"}
+    assert set(body["timings"]) == {"queue_ms", "encode_ms", "ground_ms", "sample_ms", "check_ms", "repair_ms", "score_ms", "total_ms"}
     assert body["candidates"] == 12 * body_k(client) and not body["raw"]
     flags = [g["passed"] for g in body["grasps"]]
     assert flags == sorted(flags, reverse=True), "grasps that pass the checks come first"
