@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from annotate.labels import label_files as L
-from annotate.labels.labels import LabelError, LabelSet, clean_selection, grow_selection, label_by_boxes, project, select_in_image_box, select_in_rect, spread_labels
+from annotate.labels.labels import LabelError, LabelSet, clean_selection, grow_selection, label_by_boxes, project, select_in_image_box, point_on_ray, select_in_rect, spread_labels
 from model.geometry.plane import support_plane
 from annotate.labels.label_files import JOURNAL, load_labels, read_manifest, recover_labels, save_labels
 from model.errors import DatasetError
@@ -307,3 +307,11 @@ def test_killing_a_saving_process_at_random_times_leaves_a_complete_set(tmp_path
         assert _on_disk(root, "scene") == _as_files(got)
         seen.add(len(got))
     assert json.loads((root / "labels.json").read_text())["scenes"]["scene"]["objects"]
+
+
+def test_a_click_ray_picks_the_first_point_it_passes_near_not_one_behind_or_off_it():
+    pts = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.5], [0.004, 0.0, 0.3], [0.0, 0.0, -1.0], [0.05, 0.0, 0.2]])
+    assert point_on_ray(pts, [0, 0, 0], [0, 0, 2]) == 2, "the nearest along the ray, within the radius"
+    assert point_on_ray(pts, [0, 0, 0], [0, 0, 1], radius=0.001) == 1
+    assert point_on_ray(pts, [0, 0, 0], [0, 0, -1]) == 3, "only points in front of the ray's origin"
+    assert point_on_ray(pts, [1, 1, 0], [0, 0, 1]) is None

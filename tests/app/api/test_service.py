@@ -252,3 +252,19 @@ def test_the_review_queue_endpoint_is_the_cli_queue(review_client):
     sid = body["queue"][0]["scene"]
     assert all(e["scene"] == sid for e in c.get("/review/queue", params={"scene": sid}).json()["queue"])
     assert c.get("/review/queue", params={"limit": 0}).status_code == 422
+
+
+def test_target_points_make_the_detection_grasp_that_object_and_grounding_says_so(client):
+    masks = [np.load(REPO / "scenes" / "pc_mask" / f"{SCENE}_{i}.npy").astype(bool) for i in (0, 5)]
+    index = np.flatnonzero(masks[1]).tolist()
+    r = client.post("/detect", json={"scene_id": SCENE, "prompt": "Bring me the blue hammer", "n": 8, "steps": 3,
+                                     "target_points": index})
+    assert r.status_code == 200, r.text
+    g = r.json()["grounding"]
+    assert g == {"found": True, "confidence": 1.0, "object_points": len(index), "alternatives": [], "source": "target_points"}
+    plain = client.post("/detect", json={"scene_id": SCENE, "prompt": "Bring me the blue hammer", "n": 8, "steps": 3}).json()
+    assert plain["grounding"] is None, "a checkpoint without a matcher grounds nothing and says null"
+    for bad, why in (({"target_points": [8192]}, "indices of the cloud"), ({"target_points": []}, "indices of the cloud"),
+                     ({"target": "mask"}, "uploaded capture")):
+        r = client.post("/detect", json={"scene_id": SCENE, "prompt": "x", "n": 4, "steps": 2, **bad})
+        assert r.status_code == 422 and why in r.text, r.text
