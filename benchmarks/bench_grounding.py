@@ -1,12 +1,12 @@
 """What grounding ("segment, then match", model.grounding) costs beside a detection: proposals per cloud, matching per prompt.
 
-Run: ``python -m benchmarks.bench_grounding [--matcher M.pt] [--repeats N]``. On the real frames kept in
+Run: ``python -m benchmarks.bench_grounding [--checkpoint CKPT] [--repeats N]``. On the real frames kept in
 ``data/real-frames/frames`` (their model clouds, 8192 points). The baseline, measured in the same run, is
 the detection pipeline's further prompt on a cloud already encoded (shipped checkpoint, 64 grasps) - the
 latency a viewer user waits for per prompt. Proposals depend only on the cloud and are cached with it, so
 a further prompt pays the match alone; the first prompt on a new cloud pays both. Target (issue 32):
-grounding adds at most 50 ms per prompt. Without ``--matcher`` an untrained matcher of the same size is
-timed (the cost does not depend on the weights).
+grounding adds at most 50 ms per prompt. The checkpoint's own matcher is timed; a checkpoint without one
+gets an untrained matcher of the same size (the cost does not depend on the weights).
 """
 
 from __future__ import annotations
@@ -33,14 +33,15 @@ BUDGET_S = 0.05
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--matcher", help="a trained matcher file (default: an untrained one of the same size)")
+    ap.add_argument("--checkpoint", default=str(DEFAULT_CHECKPOINT), help="default: the shipped checkpoint")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     torch.set_num_threads(1)
     ds = open_scenes(ROOT / "data" / "real-frames")
-    detector = Detector.from_checkpoint(DEFAULT_CHECKPOINT)
+    detector = Detector.from_checkpoint(args.checkpoint)
+    model = detector.grounding or GroundingModel(Matcher(detector.text_encoder.dim), {})
+    detector.grounding = None  # the baseline is the detection alone
     pipeline = Pipeline(detector)
-    model = GroundingModel.load(args.matcher) if args.matcher else GroundingModel(Matcher(detector.text_encoder.dim), {})
     detect, first, further = [], [], []
     for sid in ds.scene_ids():
         points, prompts = ds.load_points(sid), ds.load_prompts(sid)

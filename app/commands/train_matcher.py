@@ -86,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"lgrasp6d train-matcher: {len(data.feats)} scenes, {usable} usable prompts "
           f"({len(data.examples) - usable} named objects no proposal covers, not trained on)", file=sys.stderr)
     threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a network this small trains faster on one thread, and far faster beside other work
     bar = tqdm(total=args.epochs, desc="train matcher", unit="epoch", file=sys.stderr)
 
     def log(line: str) -> None:

@@ -158,6 +158,8 @@ class ViewerSession:
             self.scene, self.result, self.selected, self.pointed = scene, None, None, None
         self._publish("scene", scene)
         self._publish("target", None)
+        if self.pipeline is not None:
+            worker.submit(self.pipeline.prepare, scene.points)  # the cloud's grounding proposals, before the first prompt
         return True
 
     def set_workspace(self, workspace: Workspace) -> bool:

@@ -8,6 +8,8 @@ best proposal's probability is under :data:`model.defaults.GROUNDING_CONFIDENCE`
 
 from __future__ import annotations
 
+import hashlib
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
@@ -18,7 +20,7 @@ from model.defaults import GROUNDING_ALTERNATIVES, GROUNDING_CONFIDENCE
 from model.errors import InputError
 from model.grounding.colour_words import colour_pair_features
 from model.grounding.features import proposal_features, srgb_to_lab
-from model.grounding.matcher import GroundingModel
+from model.grounding.matcher import GroundingModel, Match
 from model.grounding.proposals import Proposals, propose
 
 CACHE_CLOUDS = 8  # clouds whose proposals are kept (a viewer session asks many prompts of one cloud)
@@ -67,27 +69,36 @@ class Grounder:
     def __init__(self, model: GroundingModel, threshold: float = GROUNDING_CONFIDENCE) -> None:
         self.model, self.threshold = model, float(threshold)
         self._cache: OrderedDict[bytes, tuple[Proposals, np.ndarray, np.ndarray]] = OrderedDict()
+        self._lock = threading.Lock()  # the viewer's compute thread and the API's queue share one pipeline
 
     def proposals(self, points: np.ndarray) -> tuple[Proposals, np.ndarray, np.ndarray]:
         """The cloud's proposals, their features and the points' CIELAB colours (cached by the cloud's bytes)."""
         pts = np.ascontiguousarray(points, dtype=np.float64)
-        key = pts.tobytes()
-        if key in self._cache:
-            self._cache.move_to_end(key)
-            return self._cache[key]
+        key = hashlib.sha1(pts.tobytes()).digest()
+        with self._lock:
+            if key in self._cache:
+                self._cache.move_to_end(key)
+                return self._cache[key]
         found = propose(pts)
         entry = (found, proposal_features(pts, found.masks, found.plane), srgb_to_lab(pts[:, 3:6]))
-        self._cache[key] = entry
-        if len(self._cache) > CACHE_CLOUDS:
-            self._cache.popitem(last=False)
+        with self._lock:
+            self._cache[key] = entry
+            if len(self._cache) > CACHE_CLOUDS:
+                self._cache.popitem(last=False)
         return entry
+
+    def scores(self, points: np.ndarray, prompt: str, text: np.ndarray) -> tuple[Proposals, Match]:
+        """The cloud's proposals and the matcher's verdict on each for ``prompt`` (embedded as ``text`` ``(D,)``)."""
+        found, feats, lab = self.proposals(points)
+        if not found.count:
+            return found, Match(None, 0.0, np.zeros(0))
+        return found, self.model.match(text, feats, colour_pair_features(prompt, lab, found.masks))
 
     def ground(self, points: np.ndarray, prompt: str, text: np.ndarray) -> Grounding:
         """The object of ``points`` ``(N, 6)`` that ``prompt`` (embedded as ``text`` ``(D,)``) names."""
-        found, feats, lab = self.proposals(points)
+        found, match = self.scores(points, prompt, text)
         if not found.count:
             return Grounding(False, 0.0, None, ())
-        match = self.model.match(text, feats, colour_pair_features(prompt, lab, found.masks))
         order = np.argsort(-match.probs, kind="stable")
         best = int(order[0])
         sizes = found.masks.sum(1)

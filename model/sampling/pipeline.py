@@ -357,6 +357,11 @@ class Pipeline:
                         None if request.raw or evaluator is None else evaluator.name, plan.guided_form, segmenter, plan.steps,
                         grounding)
 
+    def prepare(self, points: np.ndarray) -> None:
+        """Do ahead what depends only on the cloud (its grounding proposals), so the first prompt on it does not wait."""
+        if self.grounder is not None:
+            self.grounder.proposals(_check_points(points))
+
     def ground(self, points: np.ndarray, prompt: str) -> Grounding | None:
         """The object ``prompt`` names among ``points``' proposals, by the checkpoint's matcher (None: it carries none)."""
         if self.grounder is None:
