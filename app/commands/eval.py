@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from dataclasses import replace
 
@@ -42,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the scenes of a labels-only --data such as data/real-dev: a Grasp-Anything-6D folder, clouds or frames "
         "(default: its labels.json's \"clouds\", else the source its Label-mode entries name)",
     )
+    parser.add_argument("--per-pair", metavar="FILE.jsonl",
+                        help="also write one JSON line per pair (scene, object, prompt, delivered and raw metrics, grounding), "
+                        "then one per absent prompt (\"absent\": true)")
     parser.add_argument("--absent-prompts", type=int, default=0, metavar="K",
                         help="also ground K prompts per scene that name objects it does not have (drawn from the other "
                         "scenes' prompts, seeded by --seed) and report how often each kind is flagged as not found")
@@ -70,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
     if args.absent_prompts and pipeline.grounder is None:
         print("lgrasp6d eval: --absent-prompts needs a checkpoint with a grounding matcher (lgrasp6d train-matcher); "
               "this one has none, so nothing is grounded", file=sys.stderr)
+    if args.per_pair:
+        write_per_pair(result, args.per_pair)
     if args.json:
         print(json.dumps(result.to_dict()))
         return 0
@@ -101,3 +107,14 @@ def run(args: argparse.Namespace) -> int:
         if coll:
             print(f"collisions, {name}: " + ", ".join(f"{k} {v:.3f}" for k, v in coll.items()))
     return 0
+
+
+def write_per_pair(result, path: str) -> Path:
+    """Each pair's record, then each absent prompt's grounding, as JSON lines (written whole, then renamed)."""
+    lines = [json.dumps(r) for r in result.per_pair] + [json.dumps({**r, "absent": True}) for r in result.absent_records]
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".part")
+    tmp.write_text("".join(line + "\n" for line in lines))
+    tmp.replace(out)
+    return out

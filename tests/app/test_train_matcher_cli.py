@@ -43,7 +43,7 @@ def test_sample_json_reports_grounding(grounded, capsys):
     assert json.loads(capsys.readouterr().out)["grounding"] is None
 
 
-def test_eval_reports_grounding_per_pair_and_abstention_on_absent_prompts(grounded, capsys):
+def test_eval_reports_grounding_per_pair_and_abstention_on_absent_prompts(grounded, capsys, tmp_path):
     capsys.readouterr()
     argv = ["eval", "--checkpoint", str(grounded), "--data", str(SCENES), "--split", "all", "--n", "4", "--steps", "2",
             "--max-pairs", "8", "--absent-prompts", "2", "--json"]
@@ -53,6 +53,10 @@ def test_eval_reports_grounding_per_pair_and_abstention_on_absent_prompts(ground
     for key in ("present_correct", "present_flagged", "absent_flagged"):
         assert 0.0 <= a[key] <= 1.0
     assert a["present_correct"] >= 0.5, "on scenes it was trained on, the matcher finds most named objects"
-    assert main(argv[:-1]) == 0
+    lines = tmp_path / "pairs.jsonl"
+    assert main([*argv[:-1], "--per-pair", str(lines)]) == 0
     assert "grounding: 8 present prompts, correct" in capsys.readouterr().out
+    rows = [json.loads(line) for line in lines.read_text().splitlines()]
+    assert len(rows) == 8 + a["absent"] and all(set(r["grounding"]) >= KEYS | {"iou", "correct"} for r in rows[:8])
+    assert all(r["absent"] and set(r) >= KEYS for r in rows[8:])
     assert main([*argv[:-1], "--absent-prompts", "-1"]) == 2
