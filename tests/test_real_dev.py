@@ -56,8 +56,8 @@ def test_eval_runs_on_it_without_grasp_labels(samples_root, ckpt, capsys):
 
 
 def test_eval_target_rate_is_the_share_of_grasps_holding_the_named_object(samples_root, capsys):
-    """One value by hand: the first pair's delivered grasps (shipped model, so some hold the object), their closing
-    volumes and the labelled mask."""
+    """One value by hand: the first pair's delivered grasps (shipped model, ungrounded so that some hold the object and
+    some do not), their closing volumes and the labelled mask."""
     from model.sampling.default_checkpoint import DEFAULT_CHECKPOINT
     from model.sampling.detector import Detector
     from model.evaluation.evaluate import eval_pairs
@@ -66,13 +66,14 @@ def test_eval_target_rate_is_the_share_of_grasps_holding_the_named_object(sample
     from model.sampling.plan import DetectRequest
 
     assert main(["eval", "--data", str(REAL_DEV), "--split", "all", "--max-pairs", "1", "--n", "16", "--steps", "10",
-                 "--json"]) == 0
+                 "--no-grounding", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     ds = Dataset(REAL_DEV)
     (pair,), _ = eval_pairs(ds, "all", max_pairs=1)
     points = ds.load_points(pair.scene_id)
     mask = ds.load_mask(pair.scene_id, pair.obj, len(points)).astype(bool)
-    delivered = Pipeline(Detector.from_checkpoint(DEFAULT_CHECKPOINT)).run(points, DetectRequest(pair.prompt, n=16, steps=10))
+    delivered = Pipeline(Detector.from_checkpoint(DEFAULT_CHECKPOINT)).run(points, DetectRequest(pair.prompt, n=16, steps=10,
+                                                                                               ground=False))
     inside = points_in_closing_volume(points[:, :3].astype(float), delivered.poses, delivered.widths)
     holding = [bool(inside[k, mask].any()) for k in range(len(delivered.widths))]
     assert 0 < sum(holding) < len(holding), "a pair where some grasps hold the object and some do not (seed 0)"
