@@ -42,7 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cache", metavar="DIR", help="folder for each --data folder's proposal features: a second run skips them")
 
 
-def _folder_data(folder: str, args: argparse.Namespace, cache: Path | None, rng: np.random.Generator) -> MatcherData:
+def _folder_data(folder: str, args: argparse.Namespace, cache: Path | None) -> MatcherData:
+    """One folder's proposal features and prompts; its absent prompts drawn with ``--seed`` alone (the same with or
+    without the cache, whatever the other folders)."""
     path = None if cache is None else cache / f"{Path(folder).resolve().name}-{args.max_scenes or 'all'}-a{args.absent_per_scene}-s{args.seed}.npz"
     if path is not None and path.is_file():
         print(f"lgrasp6d train-matcher: reading proposal features from {path}", file=sys.stderr)
@@ -52,7 +54,7 @@ def _folder_data(folder: str, args: argparse.Namespace, cache: Path | None, rng:
     if not ids:
         raise LGrasp6DError(f"{folder}: no scenes")
     with tqdm(total=len(ids), desc=f"proposals {Path(folder).name}", unit="scene", file=sys.stderr) as bar:
-        data = build_data(dataset, ids, rng, args.absent_per_scene, progress=bar.update)
+        data = build_data(dataset, ids, np.random.default_rng(args.seed), args.absent_per_scene, progress=bar.update)
     if path is not None:
         save_data(data, path)
     return data
@@ -78,8 +80,7 @@ def run(args: argparse.Namespace) -> int:
     source = resolve_checkpoint(args.checkpoint)
     detector = Detector.from_checkpoint(source, device="cpu")
     cache = Path(args.cache) if args.cache else None
-    rng = np.random.default_rng(args.seed)
-    data = _merge([_folder_data(folder, args, cache, rng) for folder in args.data])
+    data = _merge([_folder_data(folder, args, cache) for folder in args.data])
     prompts = sorted({p for _, p, _ in data.examples})
     text = dict(zip(prompts, detector.encode_text(prompts).float().numpy()))
     usable = sum(1 for _, _, t in data.examples if t)

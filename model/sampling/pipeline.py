@@ -278,7 +278,8 @@ class Pipeline:
     def __init__(self, detector: Detector, cache_size: int = SCENE_CACHE_SIZE) -> None:
         self.detector = detector
         self.scenes = SceneCache(cache_size)
-        self.grounder = None if detector.grounding is None else Grounder(detector.grounding)
+        matcher = getattr(detector, "grounding", None)  # None: a detector still to be loaded, or a checkpoint without one
+        self.grounder = None if matcher is None else Grounder(matcher)
 
     @property
     def evaluator_name(self) -> str | None:
