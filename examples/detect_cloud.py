@@ -53,8 +53,11 @@ def main() -> int:
                      "width_m": round(g["width"], 4), "position_base_m": np.round(pose_base[:3, 3], 4).tolist(),
                      "approach_base": np.round(pose_base[:3, 2], 3).tolist(), "pose_base": pose_base.tolist()})
     if args.json:
-        print(json.dumps({"prompt": args.prompt, "passed": out.passed, "delivered": len(out.widths), "grasps": best}))
+        print(json.dumps({"prompt": args.prompt, "passed": out.passed, "delivered": len(out.widths), "grasps": best,
+                          "grounding": None if out.grounding is None else out.grounding.to_json()}))
         return 0
+    if out.grounding is not None:  # which object the grasps are for, or that nothing in the cloud matches the prompt
+        print(out.grounding.readout(args.prompt))
     print(f"{out.passed} of {len(out.widths)} delivered grasps pass the checks ({out.timings['total']:.2f} s); best first, robot base frame:")
     for g in best:
         print(f"  #{g['rank']}  {g['reason']:<28} score {g['score']:.2f}  width {g['width_m'] * 1000:.0f} mm  "

@@ -39,6 +39,7 @@ def test_detect_cloud_on_a_ply_prints_base_frame_grasps(tmp_path):
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
     assert out["delivered"] == 64 and len(out["grasps"]) == 3 and out["grasps"][0]["passed"]
+    assert set(out["grounding"]) >= {"found", "confidence", "object_points", "alternatives"}, "the shipped matcher grounds"
     for g in out["grasps"]:
         pose = np.array(g["pose_base"])
         np.testing.assert_allclose(pose[:3, 3], g["position_base_m"], atol=1e-4)
