@@ -23,7 +23,7 @@ from model.io.checkpoint import with_grounding
 from model.io.ga6d_io import Dataset
 from model.sampling.default_checkpoint import resolve_checkpoint
 from model.sampling.detector import Detector
-from model.training.matcher_train import ABSENT_PER_SCENE, MatcherData, build_data, load_data, save_data, train_matcher
+from model.training.matcher_train import ABSENT_PER_SCENE, MEMBERS, MatcherData, build_data, load_data, save_data, train_matcher
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,6 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-scenes", type=int, metavar="N", help="use only the first N scenes of each --data folder")
     parser.add_argument("--epochs", type=int, default=40, help="passes over the prompts (default 40)")
     parser.add_argument("--hidden", type=int, default=128, help="the matcher's width (default 128)")
+    parser.add_argument("--members", type=int, default=MEMBERS,
+                        help=f"matchers trained with seeds SEED, SEED+1, ... whose probabilities are averaged (default {MEMBERS})")
     parser.add_argument("--absent-per-scene", type=int, default=ABSENT_PER_SCENE,
                         help=f"prompts of other scenes per scene, trained to match nothing (default {ABSENT_PER_SCENE})")
     parser.add_argument("--seed", type=int, default=0, help="training and absent-prompt seed (default 0)")
@@ -72,7 +74,7 @@ def _merge(parts: list[MatcherData]) -> MatcherData:
 
 
 def run(args: argparse.Namespace) -> int:
-    for name in ("epochs", "hidden"):
+    for name in ("epochs", "hidden", "members"):
         if getattr(args, name) < 1:
             raise LGrasp6DError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.absent_per_scene < 0:
@@ -88,13 +90,13 @@ def run(args: argparse.Namespace) -> int:
           f"({len(data.examples) - usable} named objects no proposal covers, not trained on)", file=sys.stderr)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a network this small trains faster on one thread, and far faster beside other work
-    bar = tqdm(total=args.epochs, desc="train matcher", unit="epoch", file=sys.stderr)
+    bar = tqdm(total=args.epochs * args.members, desc="train matcher", unit="epoch", file=sys.stderr)
 
     def log(line: str) -> None:
         bar.update(1)
         bar.set_postfix_str(line.split(": ", 1)[-1])
 
-    model = train_matcher(data, text, epochs=args.epochs, hidden=args.hidden, seed=args.seed, log=log,
+    model = train_matcher(data, text, epochs=args.epochs, hidden=args.hidden, seed=args.seed, members=args.members, log=log,
                           info={"data": [Path(d).name for d in args.data], "max_scenes": args.max_scenes})
     bar.close()
     torch.set_num_threads(threads)

@@ -11,6 +11,7 @@ other scenes, one that is not there.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +25,8 @@ from model.grounding.features import FEATURES, N_FEATURES
 
 N_PAIR = len(PAIR_FEATURES)
 
-FORMAT = "lgrasp6d-matcher/1"
+FORMAT = "lgrasp6d-matcher/2"  # a list of member states (an ensemble)
+FORMAT_ONE = "lgrasp6d-matcher/1"  # one member's "state": still read
 HIDDEN = 128
 
 
@@ -59,10 +61,21 @@ class Match:
 
 
 class GroundingModel:
-    """A trained :class:`Matcher` with what it was trained on, loaded from a file; ``match`` is its one use."""
+    """Trained :class:`Matcher` members (an ensemble: their probabilities averaged) with what they were trained on;
+    ``match`` is its one use."""
 
-    def __init__(self, net: Matcher, info: dict) -> None:
-        self.net, self.info = net.eval(), info
+    def __init__(self, net: Matcher | Sequence[Matcher], info: dict) -> None:
+        self.nets = [net] if isinstance(net, Matcher) else list(net)
+        if not self.nets:
+            raise ValueError("a grounding model needs at least one matcher")
+        for member in self.nets:
+            member.eval()
+        self.info = info
+
+    @property
+    def net(self) -> Matcher:
+        """The first member (its text width and size are every member's)."""
+        return self.nets[0]
 
     def match(self, text: np.ndarray | torch.Tensor, feats: np.ndarray, pair: np.ndarray) -> Match:
         """Which proposal (``feats`` ``(K, F)``, ``pair`` ``(K, P)``) the prompt embedded as ``text`` ``(D,)`` names, or none."""
@@ -72,26 +85,30 @@ class GroundingModel:
             t = torch.as_tensor(np.asarray(text, np.float32)).reshape(1, -1)
             f = torch.as_tensor(np.asarray(feats, np.float32))[None]
             q = torch.as_tensor(np.asarray(pair, np.float32))[None]
-            p = torch.softmax(self.net(t, f, torch.ones(1, len(feats), dtype=torch.bool), q), 1)[0].numpy().astype(np.float64)
+            valid = torch.ones(1, len(feats), dtype=torch.bool)
+            p = torch.stack([torch.softmax(m(t, f, valid, q), 1)[0] for m in self.nets]).mean(0).numpy().astype(np.float64)
         best = int(np.argmax(p))
         return Match(None if best == len(feats) else best, float(p[best]), p[:-1])
 
     def to_payload(self) -> dict:
         """What a checkpoint stores under ``"grounding"`` (plain containers and tensors; loads with ``weights_only``)."""
         return {"format": FORMAT, "features": list(FEATURES) + list(PAIR_FEATURES), "text_dim": self.net.text_dim,
-                "hidden": self.net.hidden, "state": {k: v.detach().cpu() for k, v in self.net.state_dict().items()},
-                "info": dict(self.info)}
+                "hidden": self.net.hidden, "info": dict(self.info),
+                "states": [{k: v.detach().cpu() for k, v in m.state_dict().items()} for m in self.nets]}
 
     @classmethod
     def from_payload(cls, payload: dict) -> GroundingModel:
         """Rebuild from :meth:`to_payload`'s dict; ValueError when it is another format or other features."""
-        if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        if not isinstance(payload, dict) or payload.get("format") not in (FORMAT, FORMAT_ONE):
             raise ValueError(f"not a matcher file ({FORMAT})")
         if payload.get("features") != list(FEATURES) + list(PAIR_FEATURES):
             raise ValueError("trained on other proposal features than this version computes")
-        net = Matcher(int(payload["text_dim"]), N_FEATURES, int(payload["hidden"]))
-        net.load_state_dict(payload["state"])
-        return cls(net, dict(payload.get("info", {})))
+        nets = []
+        for state in payload["states"] if payload["format"] == FORMAT else [payload["state"]]:
+            net = Matcher(int(payload["text_dim"]), N_FEATURES, int(payload["hidden"]))
+            net.load_state_dict(state)
+            nets.append(net)
+        return cls(nets, dict(payload.get("info", {})))
 
     def save(self, path: str | os.PathLike) -> Path:
         """A matcher file of its own (training's output; a checkpoint carries it with ``lgrasp6d train-matcher``)."""

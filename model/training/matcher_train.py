@@ -28,6 +28,7 @@ from model.evaluation.grounding_eval import MATCH_IOU
 from model.grounding.proposals import overlaps, propose
 
 ABSENT_PER_SCENE = 3
+MEMBERS = 1  # matchers in the ensemble train-matcher fits by default
 
 
 @dataclass
@@ -122,15 +123,24 @@ def target_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 def train_matcher(data: MatcherData, text: dict[str, np.ndarray], *, epochs: int = 40, batch: int = 64, lr: float = 1e-3,
-                  hidden: int = HIDDEN, weight_decay: float = 1e-4, seed: int = 0, info: dict | None = None,
+                  hidden: int = HIDDEN, weight_decay: float = 1e-4, seed: int = 0, members: int = 1, info: dict | None = None,
                   log: Callable[[str], None] | None = None) -> GroundingModel:
-    """A :class:`GroundingModel` fitted to ``data``; ``text`` maps each example's prompt to its sentence embedding."""
+    """A :class:`GroundingModel` of ``members`` matchers fitted to ``data`` (seeds ``seed``, ``seed + 1``, ...: their
+    averaged probabilities vary less from one training run to the next); ``text`` maps each prompt to its embedding."""
+    usable = np.array([r for r, (_, _, t) in enumerate(data.examples) if t])
+    nets = [_fit(data, text, usable, epochs, batch, lr, hidden, weight_decay, seed + k,
+                 None if log is None else (lambda line, k=k: log(f"member {k + 1}/{members}, {line}")))
+            for k in range(members)]
+    return GroundingModel(nets, dict(info or {}, examples=len(usable), scenes=len(data.feats), epochs=epochs, seed=seed,
+                                     members=members))
+
+
+def _fit(data: MatcherData, text: dict[str, np.ndarray], usable: np.ndarray, epochs: int, batch: int, lr: float,
+         hidden: int, weight_decay: float, seed: int, log: Callable[[str], None] | None) -> Matcher:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    dim = len(next(iter(text.values())))
-    net = Matcher(dim, hidden=hidden)
+    net = Matcher(len(next(iter(text.values()))), hidden=hidden)
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=weight_decay)
-    usable = np.array([r for r, (_, _, t) in enumerate(data.examples) if t])
     for epoch in range(epochs):
         order = usable[rng.permutation(len(usable))]
         total = 0.0
@@ -143,4 +153,4 @@ def train_matcher(data: MatcherData, text: dict[str, np.ndarray], *, epochs: int
             total += float(loss.detach()) * len(y)
         if log is not None:
             log(f"epoch {epoch + 1}/{epochs}: loss {total / max(len(usable), 1):.4f}")
-    return GroundingModel(net, dict(info or {}, examples=len(usable), scenes=len(data.feats), epochs=epochs, seed=seed))
+    return net

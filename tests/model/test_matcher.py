@@ -79,3 +79,27 @@ def test_padding_never_wins():
     logits = net(torch.zeros(2, 8), torch.zeros(2, 5, N_FEATURES), torch.tensor([[True, True, False, False, False]] * 2),
                  torch.zeros(2, 5, N_PAIR))
     assert logits.shape == (2, 6) and (logits[:, 2:5] < -1e3).all()
+
+
+def test_an_ensemble_averages_its_members_and_keeps_them_through_a_file(tmp_path):
+    data, text = _toy(np.random.default_rng(0), 20)
+    ensemble = train_matcher(data, text, epochs=5, seed=3, members=2)
+    assert len(ensemble.nets) == 2 and ensemble.info["members"] == 2
+    singles = [train_matcher(data, text, epochs=5, seed=s) for s in (3, 4)]  # member k is the single run of seed 3 + k
+    s, prompt, _ = data.examples[0]
+    feats, pair = data.feats[s], data.pairs[0]
+    expect = np.mean([m.match(text[prompt], feats, pair).probs for m in singles], 0)
+    np.testing.assert_allclose(ensemble.match(text[prompt], feats, pair).probs, expect, atol=1e-6)
+    back = GroundingModel.load(ensemble.save(tmp_path / "e.pt"))
+    np.testing.assert_allclose(back.match(text[prompt], feats, pair).probs, expect, atol=1e-6)
+
+
+def test_a_single_matcher_file_of_the_first_format_still_loads():
+    data, text = _toy(np.random.default_rng(0), 10)
+    model = train_matcher(data, text, epochs=2, seed=0)
+    old = {k: v for k, v in model.to_payload().items() if k != "states"}
+    old.update(format="lgrasp6d-matcher/1", state=model.to_payload()["states"][0])
+    back = GroundingModel.from_payload(old)
+    s, prompt, _ = data.examples[0]
+    np.testing.assert_allclose(back.match(text[prompt], data.feats[s], data.pairs[0]).probs,
+                               model.match(text[prompt], data.feats[s], data.pairs[0]).probs)
