@@ -54,6 +54,7 @@ Topic = Literal[
     "labels",       # the Label panel gave the open scene its objects (masks, prompts): the updated ViewScene
     "target",       # the object pointed at (a click or a box) changed: model.grounding.ground.Grounding | None
     "detect",       # a panel asks for a detection with the prompt panel's current settings: None
+    "box_drag",     # a panel took the view's box drag (the others let go of it): that panel
 ]
 
 
@@ -181,6 +182,10 @@ class ViewerSession:
             raise LGrasp6DError("a target mask must cover the open scene's points")
         self.pointed = None if mask is None else Grounding.pointed(mask, source)
         self._publish("target", self.pointed)
+
+    def take_box_drag(self, owner: object) -> None:
+        """``owner`` now draws boxes with a left drag in the view; every other panel that did lets go."""
+        self._publish("box_drag", owner)
 
     def ask_detect(self) -> None:
         """Ask the prompt panel to detect with its current settings (the target changed)."""

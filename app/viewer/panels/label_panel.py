@@ -81,6 +81,7 @@ class LabelPanel:
         self.save_button.on_click(lambda _: self.save())
         self.show.on_update(lambda _: self._draw())
         session.subscribe("scene", self._scene_opened)
+        session.subscribe("box_drag", self._box_drag_taken)
 
     # ------------------------------------------------------------------------- the scene
     def _scene_opened(self, scene: ViewScene) -> None:
@@ -113,6 +114,11 @@ class LabelPanel:
         scene_api.remove_rect_select_callback(self._on_rect)
         if on:
             scene_api.on_rect_select()(self._on_rect)
+            self.session.take_box_drag(self)
+
+    def _box_drag_taken(self, owner: object) -> None:
+        if owner is not self and self.select_box.value:
+            self.select_box.value = False  # fires _enable_rect(False): another panel draws the boxes now
 
     def _on_rect(self, event: viser.SceneRectSelectEvent) -> None:
         self.select_rect(event.screen_min, event.screen_max, event.client.camera)

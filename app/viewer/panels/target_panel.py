@@ -49,6 +49,7 @@ class TargetPanel:
         self.clear_button.on_click(lambda _: self.clear())
         session.subscribe("scene", lambda _: self._scene_opened())
         session.subscribe("target", self._target_changed)
+        session.subscribe("box_drag", self._box_drag_taken)
 
     # ------------------------------------------------------------------------ pointing
     def _on_mode(self) -> None:
@@ -59,6 +60,11 @@ class TargetPanel:
             scene_api.on_click()(self._on_click)
         elif self.mode.value == BOX:
             scene_api.on_rect_select()(self._on_rect)
+            self.session.take_box_drag(self)
+
+    def _box_drag_taken(self, owner: object) -> None:
+        if owner is not self and self.mode.value == BOX:
+            self.mode.value = OFF  # fires _on_mode, which lets go of the box drag
 
     def _on_click(self, event: viser.SceneClickEvent) -> None:
         self.click(event.ray_origin, event.ray_direction)

@@ -103,3 +103,18 @@ def test_nothing_matching_the_prompt_greys_the_grasps_and_says_so(tab, detector)
     assert "no object here matches 'grasp the blue mug' (best 0.12)" in text and "grey" in text
     found = score_result(detector, scene, settings, replace(delivery, grounding=Grounding(True, 0.9, scene.masks[0], ())))
     assert not found.ungrounded and np.array_equal(found.colours(), glyphs.colours(found.labels()))
+
+
+def test_one_panel_at_a_time_draws_boxes_in_the_view(detector, tmp_path):
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        t = ViewerTab(ViewerSession(server, open_source(REPO / "scenes"), detector), labels_root=tmp_path)
+        t.label.select_box.value = True
+        t.target.mode.value = "box"
+        assert t.label.select_box.value is False, "the Target panel's box took the drag from the Label panel"
+        t.label.select_box.value = True
+        assert t.target.mode.value == "off", "and the Label panel's box takes it back"
+        t.target.mode.value = "click"
+        assert t.label.select_box.value is True, "a click target does not need the drag"
+    finally:
+        server.stop()
