@@ -14,7 +14,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import viser.transforms as vtf
 from PIL import Image
 
 from annotate.labels.label_files import load_labels, read_manifest
@@ -45,7 +44,7 @@ def _drag(devtools, start, end, steps: int = 8) -> None:
     devtools.call("Input.dispatchMouseEvent", type="mouseReleased", x=end[0], y=end[1], button="left", buttons=0, clickCount=1)
 
 
-def test_a_box_dragged_in_chromium_is_named_saved_and_loads_back(samples_root, tmp_path, chromium):
+def test_a_box_dragged_in_chromium_is_named_saved_and_loads_back(samples_root, tmp_path, chromium, project_by_hand):
     cloud = sorted((samples_root / "pc").glob("*.npy"))[0]
     root = tmp_path / "ds"
     (root / "pc").mkdir(parents=True)
@@ -89,13 +88,9 @@ def test_a_box_dragged_in_chromium_is_named_saved_and_loads_back(samples_root, t
         assert np.allclose(lo, expect_lo, atol=0.01) and np.allclose(aspect, canvas[2] / canvas[3], rtol=0.02), (lo, expect_lo)
         # which points fall in the dragged box, by hand: into the browser camera's frame (x right, y down, z ahead),
         # then the pinhole with its vertical field of view and the canvas's aspect
-        R = vtf.SO3(wxyz).as_matrix()
-        cam = (panel.points[:, :3] @ WORLD_R.T - position) @ R
-        tan = np.tan(fov / 2.0)
-        u = 0.5 + 0.5 * cam[:, 0] / (cam[:, 2] * tan * aspect)
-        v = 0.5 + 0.5 * cam[:, 1] / (cam[:, 2] * tan)
+        u, v, front = project_by_hand(panel.points[:, :3] @ WORLD_R.T, wxyz, position, fov, aspect)
         (u0, v0), (u1, v1) = np.minimum(lo, hi), np.maximum(lo, hi)
-        expected = (cam[:, 2] > 0) & (u >= u0) & (u <= u1) & (v >= v0) & (v <= v1)
+        expected = front & (u >= u0) & (u <= u1) & (v >= v0) & (v <= v1)
         assert expected.sum() > 20 and (~expected).sum() > 20, "the box covers part of the cloud"
         assert len(panel.labels) == 1 and np.array_equal(panel.labels.owner == 0, expected)
 

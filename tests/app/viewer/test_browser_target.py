@@ -10,7 +10,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import viser.transforms as vtf
 
 from app.clouds.scene_sources import open_source
 from app.viewer.main import Viewer
@@ -26,7 +25,7 @@ def _click(devtools, x, y) -> None:
     devtools.call("Input.dispatchMouseEvent", type="mouseReleased", x=x, y=y, button="left", buttons=0, clickCount=1)
 
 
-def test_a_click_in_chromium_targets_the_point_under_the_cursor(chromium):
+def test_a_click_in_chromium_targets_the_point_under_the_cursor(chromium, project_by_hand):
     viewer = Viewer(open_source(REPO / "scenes"), None, port=0)
     try:
         devtools = chromium()
@@ -63,12 +62,9 @@ def test_a_click_in_chromium_targets_the_point_under_the_cursor(chromium):
         camera = seen[0][2]
         canvas = devtools.evaluate("(() => { const r = document.querySelector('canvas').getBoundingClientRect(); "
                                    "return [r.left, r.top, r.width, r.height]; })()")
-        R = vtf.SO3(np.asarray(camera.wxyz)).as_matrix()
-        cam = (tab.session.scene.points[:, :3] @ WORLD_R.T - np.asarray(camera.position)) @ R
-        tan = np.tan(float(camera.fov) / 2.0)
-        u = canvas[0] + canvas[2] * (0.5 + 0.5 * cam[:, 0] / (cam[:, 2] * tan * float(camera.aspect)))
-        v = canvas[1] + canvas[3] * (0.5 + 0.5 * cam[:, 1] / (cam[:, 2] * tan))
-        pixel = np.hypot(u - CLICK[0], v - CLICK[1])
+        u, v, _ = project_by_hand(tab.session.scene.points[:, :3] @ WORLD_R.T, camera.wxyz, camera.position, camera.fov,
+                                  camera.aspect)
+        pixel = np.hypot(canvas[0] + canvas[2] * u - CLICK[0], canvas[1] + canvas[3] * v - CLICK[1])
         assert pixel[target.mask].min() < 6.0, f"the nearest target point is {pixel[target.mask].min():.1f} px from the click"
     finally:
         viewer.stop()
