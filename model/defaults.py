@@ -2,7 +2,10 @@
 
 DEFAULT_N = 64  # grasps returned per prompt (the paper's protocol)
 DEFAULT_SAMPLER = "ddim"
-DEFAULT_STEPS = 20  # DDIM steps: quality is flat from 10 on for the shipped checkpoint (MODEL_CARD.md, steps table)
+# DDIM steps. 10 (was 20; issue 33): on validation, delivered success 0.908 / 0.902 against 0.901 / 0.902 for DDIM-20
+# (tabletop val, seeds 0 / 1), 0.798 / 0.777 against 0.792 / 0.771 (ga6d-style val), 0.542 against 0.529 (robot-style
+# val, seed 0); delivered CR twin 0.01-0.04 lower. Sampling costs half (MODEL_CARD.md, "Latency").
+DEFAULT_STEPS = 10
 DEFAULT_W = 0.2  # the paper's negative guidance scale
 DEFAULT_OVERSAMPLE = 4  # K: raw candidates per returned grasp (chosen on the validation folder, MODEL_CARD.md)
 DEFAULT_GUIDANCE = "paper"  # the guidance form a checkpoint without its own choice uses (model.sampling.guidance)

@@ -38,6 +38,8 @@ def summary(r: Result) -> str:
         f" · repair {t['repair'] * 1000:.0f} ms · score {t['score'] * 1000:.0f} ms · total {t['total'] * 1000:.0f} ms",
         " · ".join(f"{k}: {v}" for k, v in counts.items() if v),
     ]
+    if "first" in t:
+        lines.append(f"final: all {len(out.raw.widths)} candidates (the first {len(out.widths)} were shown at {t['first'] * 1000:.0f} ms)")
     if r.target is not None:
         how = "" if r.target_similarity in (None, 1.0) else f" (prompt similarity {r.target_similarity:.2f})"
         lines.append(f"scored against object {r.target}{how}")
@@ -52,6 +54,16 @@ def summary(r: Result) -> str:
         lines.append(f"t̃ is nearest to “{prompt}” (cosine {sim:.2f})")
     if r.compare is not None:
         lines.append(f"purple: the same seed {'without' if out.npg else 'with'} NPG")
+    return "  \n".join(lines)
+
+
+def first_look(r: Result) -> str:
+    """An early delivery's readout: which stage is shown and how long it took; the final one replaces it."""
+    out = r.delivery
+    lines = [] if out.grounding is None else [grounding_line(r)]
+    lines += [f"**first look:** {out.stage}, {out.passed} pass the checks · refining with the rest…",
+              f"shown after {out.timings['total'] * 1000:.0f} ms (encode {out.timings['encode'] * 1000:.0f} ms · "
+              f"sample {out.timings['sample'] * 1000:.0f} ms)"]
     return "  \n".join(lines)
 
 

@@ -98,12 +98,13 @@ class Result:
 
 def score_result(
     detector: Detector, scene: ViewScene, settings: DetectSettings, delivery: Delivery, compare: Delivery | None = None,
-    focus: int | None = None,
+    focus: int | None = None, quick: bool = False,
 ) -> Result:
     """Score a delivery (and its raw sample) against the scene's masks and labels, where it has them.
 
     The target is the scene object the prompt names (:func:`app.prompt_match.match_prompt`), else
-    ``focus``, the object the user picked.
+    ``focus``, the object the user picked. ``quick``: only what colours the grippers (an early
+    delivery shown while the rest is drawn): no metrics.
     """
     points = scene.points[:, :3]
     target, similarity = match_prompt(detector.text_encoder, settings.prompt, scene.prompts)
@@ -116,6 +117,8 @@ def score_result(
     checks = verdicts.GraspVerdicts(v.collides, on_target, on_other, v.held >= MIN_HELD_POINTS)
     kw = dict(gt=scene.grasps.get(target) if target is not None else None, masks=scene.masks, target=target,
               n_objects=len(scene.prompts) or None)
+    if quick:
+        return Result(settings, delivery, checks, target=target, target_similarity=similarity)
     metrics = detection_metrics(points, delivery.poses, delivery.widths, delivery.vectors, **kw)
     raw = delivery.raw_sample
     raw_metrics = metrics if settings.raw else detection_metrics(points, raw.poses, raw.widths, raw.vectors, **kw)

@@ -32,7 +32,7 @@ from model.sampling.diffusion import Cancelled
 from model.defaults import TARGET_PROMPT
 from model.errors import LGrasp6DError
 from model.grounding.ground import Grounding
-from model.sampling.pipeline import Pipeline
+from model.sampling.pipeline import Delivery, Pipeline
 from model.sampling.plan import DetectionPlan
 
 log = logging.getLogger(__name__)
@@ -47,6 +47,7 @@ Topic = Literal[
     "prompt",       # a prompt was asked for (a scene prompt clicked): str
     "job",          # a detection started (True) or ended (False)
     "progress",     # a denoising state: model.sampling.detector.Progress
+    "first",        # a detection's first round, checked and ranked, while the rest is drawn: Result (unscored)
     "result",       # a detection finished: Result
     "notice",       # a detection could not start or failed: the message
     "pick",         # a delivered grasp was picked: its index
@@ -97,6 +98,7 @@ class ViewerSession:
         self.selected: int | None = None
         self.focus: int | None = None
         self.pointed: Grounding | None = None  # the object the user pointed at (Target panel), grasped whatever the prompt
+        self.last_seed = DetectSettings(prompt="").seed  # a scene opened is encoded ahead for it (Pipeline.prepare)
         self._job: _Job | None = None
         self._state_lock = threading.Lock()
         self._subscribers: dict[str, list[Callable[[Any], None]]] = defaultdict(list)
@@ -160,7 +162,8 @@ class ViewerSession:
         self._publish("scene", scene)
         self._publish("target", None)
         if self.pipeline is not None:
-            worker.submit(self.pipeline.prepare, scene.points)  # the cloud's grounding proposals, before the first prompt
+            # the cloud's grounding proposals and its encoding for the seed last asked for, before the first prompt
+            worker.submit(self.pipeline.prepare, scene.points, self.last_seed)
         return True
 
     def set_workspace(self, workspace: Workspace) -> bool:
@@ -220,6 +223,7 @@ class ViewerSession:
         if why is not None:
             self._publish("notice", why)
             return False
+        self.last_seed = settings.seed
         job = _Job(settings, plan, self.scene, self.pointed)
         with self._state_lock:
             if self._job is not None:
@@ -261,8 +265,12 @@ class ViewerSession:
                     if self._current(job):
                         self._publish("progress", p)
 
+                def on_first(early: Delivery) -> None:
+                    if self._current(job):
+                        self._publish("first", score_result(self.detector, job.scene, s, early, focus=self.focus, quick=True))
+
                 delivery = self.pipeline.run(job.scene.points, job.plan, callback=on_step, every=max(1, job.plan.steps // 10),
-                                             cancel=job.cancel, target=job.target)
+                                             cancel=job.cancel, target=job.target, on_first=on_first)
                 _ = delivery.segment  # the results panel shows it: computed here, under the lock, on the compute thread
                 compare = None
                 if s.compare:

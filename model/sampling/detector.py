@@ -399,8 +399,12 @@ class Detector:
         every: int = 1,
         cancel: threading.Event | None = None,
         target: torch.Tensor | None = None,
+        rows: tuple[int, int] | None = None,
     ) -> Detection:
         """Draw ``plan.samples`` grasps for the encoded ``scene`` as ``plan`` says (resolved: nothing is re-checked).
+
+        ``rows`` ``(a, b)``: only grasps ``a..b-1`` of them, the same as in a draw of all (DDIM only; see
+        :func:`~model.sampling.diffusion.sample`), so the pipeline can deliver a first round early.
 
         ``target``: the fine centroids to grasp (:func:`model.sampling.target.centroid_target`), for a segmenting checkpoint.
 
@@ -435,7 +439,7 @@ class Detector:
             g = sample(self.net, self.schedule, context, text, plan.samples, sampler=plan.sampler, times=plan.times,
                        form=plan.form, npg=plan.npg, negative_mode=plan.negative_mode, user_negatives=users,
                        eps_clip=self.eps_clip, generator=generator, callback=step_callback, every=every, cancel=cancel,
-                       target=target)
+                       target=target, rows=rows)
             poses, widths, vectors = self._to_grasps(g, origin)
         end = time.perf_counter()
         return Detection(poses, widths, vectors, encoded - start, end - encoded, end - start, negative)

@@ -278,8 +278,13 @@ def sample(
     every: int = 1,
     cancel: threading.Event | None = None,
     target: torch.Tensor | None = None,
+    rows: tuple[int, int] | None = None,
 ) -> torch.Tensor:
     """Sample ``n`` grasp vectors ``(n, 7)`` for one scene (``context`` from ``net.encode_scene``).
+
+    ``rows`` ``(a, b)``: only draws ``a..b-1`` of the ``n``, from the same starting noise as all ``n`` would
+    (a deterministic sampler, DDIM with ``eta = 0``, then gives those rows exactly as one batch of ``n`` does,
+    up to float rounding): a caller can show the first rows' grasps while the rest are drawn.
 
     ``target`` ``(m,)`` bool over a segmenting network's fine centroids: the object to grasp, as the
     grounding or the user chose it; the prompt's segmentation is replaced by it, so the anchor puts
@@ -307,6 +312,11 @@ def sample(
         target,
     )
     g = gaussian((n, GRASP_DIM), generator, device)
+    if rows is not None:
+        if sampler != "ddim" or eta > 0:
+            raise InputError("rows of a sample need a deterministic sampler (DDIM, eta = 0): later steps draw noise")
+        g = g[rows[0]:rows[1]]
+        n = g.shape[0]
     for i, t in enumerate(times):
         if cancel is not None and cancel.is_set():
             raise Cancelled("sampling cancelled")

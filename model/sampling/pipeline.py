@@ -48,6 +48,7 @@ from model.sampling.detector import Detection, Detector, EncodedScene, ProgressC
 from model.sampling.guidance import GuidanceForm
 from model.sampling.plan import DetectionPlan, DetectRequest, progress_interval
 from model.sampling.target import centroid_target
+from model.threads import apply_process_policy, use_threads
 from model.geometry.grasp import MAX_WIDTH, poses_to_vectors, twin_distance_matrix
 from model.geometry.gripper import grasp_checks
 
@@ -136,6 +137,8 @@ class Delivery:
     segmenter: Callable[[], np.ndarray] | None = field(default=None, repr=False)  # a segmenting checkpoint's head
     steps: int = 0  # denoising steps the sampler ran
     grounding: Grounding | None = None  # the object grasped: the matcher's choice or the user's target (None: neither)
+    stage: str = ""  # "" the final delivery; else which candidates an early one holds ("first 64 of 256 candidates")
+    threads: int = 0  # torch threads its stages ran on (model.threads: the cores other processes left free)
 
     @cached_property
     def segment(self) -> np.ndarray | None:
@@ -271,11 +274,71 @@ def deliver_order(passed: np.ndarray, score: np.ndarray, n: int, on_target: np.n
     return order[:n]
 
 
+def sample_rounds(plan: DetectionPlan) -> list[tuple[int, int]]:
+    """The rows of ``plan.samples`` drawn in each round when a caller shows a first round early: the first
+    ``n`` (one delivery's worth), then the rest.
+
+    Only a deterministic sampler (DDIM) splits: its rows are the ones a single batch draws (up to float
+    rounding), so a viewer that shows the first round gets the grasps the API returns. DDPM draws noise
+    at every step and runs in one round. A second round costs about 45 ms more in all (20 more steps'
+    fixed cost, measured on the demo scenes), so callers that show nothing early draw one batch.
+    """
+    n = plan.request.n if plan.request is not None else plan.samples
+    if plan.sampler != "ddim" or plan.samples <= n:
+        return [(0, plan.samples)]
+    return [(0, n), (n, plan.samples)]
+
+
+class _Drawn:
+    """The candidates of one detection drawn so far, with their checks and the evaluator's probabilities kept."""
+
+    def __init__(self, plan: DetectionPlan, request: DetectRequest, pts: np.ndarray, xyz: np.ndarray, scene: EncodedScene,
+                 chosen: np.ndarray | None, grounding: Grounding | None) -> None:
+        self.plan, self.request, self.pts, self.xyz, self.scene = plan, request, pts, xyz, scene
+        self.chosen, self.grounding = chosen, grounding
+        self.parts: list[Detection] = []
+        self.collides = np.zeros(0, bool)
+        self.held = np.zeros(0, int)
+        self.widths = np.zeros(0)
+        self.sample_s = self.check_s = 0.0
+        self._probs = np.zeros(0)
+
+    def add(self, part: Detection, sample_s: float) -> None:
+        """A round's samples: checked now (stage 2) and added."""
+        start = time.perf_counter()
+        collides, held = check(self.xyz, part.poses, part.widths)
+        self.check_s += time.perf_counter() - start
+        self.sample_s += sample_s
+        self.parts.append(part)
+        self.collides, self.held = np.concatenate([self.collides, collides]), np.concatenate([self.held, held])
+        self.widths = np.concatenate([self.widths, part.widths])
+
+    def detection(self) -> Detection:
+        """Every candidate so far as one :class:`Detection` (rows in draw order)."""
+        if len(self.parts) == 1:
+            return self.parts[0]
+        p = self.parts
+        return Detection(np.concatenate([d.poses for d in p]), np.concatenate([d.widths for d in p]),
+                         np.concatenate([d.vectors for d in p]), p[0].encode_s, sum(d.sample_s for d in p),
+                         sum(d.total_s for d in p), p[0].negative)
+
+    def probs(self, m: int) -> np.ndarray:
+        """``(m,)`` the evaluator's kept probabilities (NaN where none is kept)."""
+        out = np.full(m, np.nan)
+        out[:len(self._probs)] = self._probs
+        return out
+
+    def keep_probs(self, probs: np.ndarray, moves: Sequence[str]) -> None:
+        """Keep the probabilities of candidates as drawn (a repaired one's pose is not its raw pose)."""
+        self._probs = np.where(np.array([not m for m in moves], bool), probs, np.nan)
+
+
 # -- the pipeline -----------------------------------------------------------------------------------
 class Pipeline:
     """A detector (and the grasp evaluator its checkpoint carries) behind :meth:`run`; one per process is enough."""
 
     def __init__(self, detector: Detector, cache_size: int = SCENE_CACHE_SIZE) -> None:
+        apply_process_policy()
         self.detector = detector
         self.scenes = SceneCache(cache_size)
         matcher = getattr(detector, "grounding", None)  # None: a detector still to be loaded, or a checkpoint without one
@@ -299,13 +362,16 @@ class Pipeline:
         every: int = 1,
         cancel: threading.Event | None = None,
         target: Grounding | None = None,
+        on_first: Callable[[Delivery], None] | None = None,
     ) -> Delivery:
         """Detect, check, repair, score and deliver ``request.n`` grasps for ``points`` ``(N, 6)``.
 
         ``job``: a request, or the plan :meth:`plan` made of one (a front end that checked the
         request before queueing it passes that, so nothing is resolved twice). ``target``: the
         object the user pointed at (:meth:`Grounding.pointed`); without it, and with ``request.ground``,
-        the checkpoint's matcher grounds the prompt (:meth:`ground`).
+        the checkpoint's matcher grounds the prompt (:meth:`ground`). ``on_first``: called with a delivery
+        of the first round's candidates (:func:`sample_rounds`) while the rest are drawn, so a viewer can
+        show checked grippers early; the final delivery holds the same candidates with or without it.
         """
         start = time.perf_counter()
         plan = self.plan(job) if isinstance(job, DetectRequest) else job
@@ -314,6 +380,7 @@ class Pipeline:
             raise TypeError("Pipeline.run takes a DetectRequest or the plan Pipeline.plan made of one")
         every = progress_interval(every)
         pts = _check_points(points)
+        threads = use_threads()
         scene = self.scenes.get(self.detector, pts, plan.seed)
         t_enc = time.perf_counter()
         grounding = target if target is not None else (self.ground(pts, plan.prompt) if request.ground else None)
@@ -324,10 +391,32 @@ class Pipeline:
         chosen = grounding.mask if grounding is not None and grounding.found else None
         centroids = None if chosen is None or not self.detector.net.segment else centroid_target(pts, chosen, scene)
         t_ground = time.perf_counter()
-        raw = self.detector.run(plan, scene, callback=callback, every=every, cancel=cancel, target=centroids)
-        t_sample = time.perf_counter()
         xyz = pts[:, :3].astype(np.float64)
-        collides, held = check(xyz, raw.poses, raw.widths)
+        text = self.detector.encode_text([plan.prompt])[0]
+        drawn = _Drawn(plan, request, pts, xyz, scene, chosen, grounding)
+        before = {"encode": t_enc - start, "ground": t_ground - t_enc}
+        first_s = None
+        rounds = sample_rounds(plan) if on_first is not None else [(0, plan.samples)]
+        for i, rows in enumerate(rounds):
+            t0 = time.perf_counter()
+            part = self.detector.run(plan, scene, callback=callback if i == 0 else None, every=every, cancel=cancel,
+                                     target=centroids, rows=rows if len(rounds) > 1 else None)
+            drawn.add(part, time.perf_counter() - t0)
+            if on_first is not None and i == 0 and len(rounds) > 1:
+                on_first(self._deliver(drawn, text, start, before, stage=f"first {len(drawn.widths)} of {plan.samples} candidates"))
+                first_s = time.perf_counter() - start
+        delivery = self._deliver(drawn, text, start, before)
+        delivery.threads = threads
+        if first_s is not None:
+            delivery.timings["first"] = first_s
+        return delivery
+
+    def _deliver(self, drawn: _Drawn, text: Any, start: float, before: dict[str, float], stage: str = "") -> Delivery:
+        """Repair, score and order the candidates drawn so far into a delivery (``stage``: "" for the final one);
+        ``before``: the seconds the scene's encoding and the grounding took."""
+        plan, request, xyz, pts, scene = drawn.plan, drawn.request, drawn.xyz, drawn.pts, drawn.scene
+        raw = drawn.detection()
+        collides, held = drawn.collides, drawn.held
         t_check = time.perf_counter()
         need = request.n - int((~collides & (held >= MIN_HELD_POINTS)).sum())
         budget = 2 * need + REPAIR_SPARE if request.repair and not request.raw and need > 0 else 0  # what delivery can use
@@ -340,28 +429,37 @@ class Pipeline:
         score = sup / max(len(sup) - 1, 1)
         if evaluator is not None and not request.raw:
             # Only grasps that pass are ranked by the evaluator (they come first); the flagged tail keeps support.
-            text = self.detector.encode_text([plan.prompt])[0]
-            probs = np.full(len(widths), np.nan)
-            ok = np.nonzero(passed)[0]
-            probs[ok] = evaluator.predict(scene.context, text, xyz, pts[:, 3:6], poses[ok], widths[ok])
+            # A candidate scored in an earlier round and not repaired since keeps its probability (it is per grasp).
+            probs = drawn.probs(len(widths))
+            todo = np.nonzero(passed & (np.isnan(probs) | np.array([bool(m) for m in names])))[0]
+            if len(todo):
+                probs[todo] = evaluator.predict(scene.context, text, xyz, pts[:, 3:6], poses[todo], widths[todo])
+            drawn.keep_probs(probs, names)
+            probs = np.where(passed, probs, np.nan)
             score = np.where(passed, probs, score)
+        chosen = drawn.chosen
         on_target = None if chosen is None or request.raw else grasp_checks(xyz[chosen], poses, widths)[1] >= MIN_HELD_POINTS
         order = np.arange(len(widths)) if request.raw else deliver_order(passed, score, request.n, on_target)
         t_score = time.perf_counter()
         verdicts = Verdicts(collides[order], held[order], passed[order], np.asarray(score, float)[order], sup[order],
                             [names[i] for i in order], None if probs is None else probs[order])
-        timings = {"encode": t_enc - start + raw.encode_s, "ground": t_ground - t_enc, "sample": raw.sample_s, "check": t_check - t_sample,
+        timings = {"encode": before["encode"] + raw.encode_s, "ground": before["ground"], "sample": drawn.sample_s, "check": drawn.check_s,
                    "repair": t_repair - t_check, "score": t_score - t_repair, "total": t_score - start}
         segmenter = (partial(self.detector.segment, pts, plan.prompt, seed=plan.seed, scene=scene)
-                     if self.detector.net.segment else None)
+                     if self.detector.net.segment and not stage else None)
         return Delivery(request, plan.npg, poses[order], widths[order], vectors[order], verdicts, raw, timings,
                         None if request.raw or evaluator is None else evaluator.name, plan.guided_form, segmenter, plan.steps,
-                        grounding)
+                        drawn.grounding, stage)
 
-    def prepare(self, points: np.ndarray) -> None:
-        """Do ahead what depends only on the cloud (its grounding proposals), so the first prompt on it does not wait."""
+    def prepare(self, points: np.ndarray, seed: int | None = None) -> None:
+        """Do ahead what depends only on the cloud (its grounding proposals and, for ``seed``, its encoding), so the
+        first prompt on it pays only the prompt's own work."""
+        pts = _check_points(points)
         if self.grounder is not None:
-            self.grounder.proposals(_check_points(points))
+            self.grounder.proposals(pts)
+        if seed is not None:
+            use_threads()
+            self.scenes.get(self.detector, pts, seed)
 
     def ground(self, points: np.ndarray, prompt: str) -> Grounding | None:
         """The object ``prompt`` names among ``points``' proposals, by the checkpoint's matcher (None: it carries none)."""

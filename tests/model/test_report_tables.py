@@ -4,6 +4,7 @@ from app.cli import main
 from model.io.checkpoint import save_checkpoint
 from model.sampling.guidance import guidance_form
 from model.network.network import LGrasp6DNet
+from model.defaults import DEFAULT_STEPS
 from model.evaluation.report_tables import markdown, runs
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
@@ -19,7 +20,7 @@ def test_every_table_the_card_needs_is_configured():
     assert {r.w for r in runs() if r.table == "w"} == {0.1, 0.2, 0.5, 1.0, 2.0}  # the paper form's scales by default
     cfg = guidance_form("cfg")
     assert {(r.form_name, r.w) for r in runs(form=cfg) if r.table == "w"} == {("cfg", w) for w in (1.0, 1.25, 1.5, 2.0, 3.0)}
-    assert runs(form=cfg)[0].label == "LGrasp6D, NPG cfg w=1.5 (DDIM-20)"
+    assert runs(form=cfg)[0].label == f"LGrasp6D, NPG cfg w=1.5 (DDIM-{DEFAULT_STEPS})"
     assert [(r.sampler, r.steps) for r in runs() if r.table == "steps"] == [("ddim", 10), ("ddim", 20), ("ddim", 50), ("ddim", 100), ("ddpm", None)]
     fine = [r for r in runs() if r.table == "fine"]
     assert {(r.npg, r.form_name, r.seed) for r in fine} == {(n, g, s) for s in (0, 1) for n, g in ((True, None), (True, "paper"), (False, None))}
@@ -31,8 +32,8 @@ def test_markdown_marks_missing_metrics():
     values = {"cr": 0.5, "emd": 0.4, "cfr": None, "it_s": 0.3, "target_rate": 0.7, "confusion_rate": 0.1}
     raw = {**values, "success_rate": 0.25}
     text = markdown([(run, {**values, "success_rate": 0.6, "pairs": 3, "raw": raw})])
-    assert "| LGrasp6D, NPG paper w=0.2 (DDIM-20) | delivered | 0.6000 | 0.5000 | — | 0.4000 | — | — | 0.7000 | 0.1000 | 0.3000 | 3 |" in text
-    assert "| LGrasp6D, NPG paper w=0.2 (DDIM-20) | raw | 0.2500 | 0.5000 |" in text
+    assert f"| LGrasp6D, NPG paper w=0.2 (DDIM-{DEFAULT_STEPS}) | delivered | 0.6000 | 0.5000 | — | 0.4000 | — | — | 0.7000 | 0.1000 | 0.3000 | 3 |" in text
+    assert f"| LGrasp6D, NPG paper w=0.2 (DDIM-{DEFAULT_STEPS}) | raw | 0.2500 | 0.5000 |" in text
 
 
 def test_cli_writes_markdown_and_json(tmp_path, capsys):

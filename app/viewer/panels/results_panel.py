@@ -50,16 +50,18 @@ class ResultsPanel:
         self.denoising = GripperNode(api, "/world/grasps/denoising", atomic=atomic)
         self.detected = GripperNode(api, "/world/grasps/detected", on_click=session.pick, atomic=atomic)
         self.compared = GripperNode(api, "/world/grasps/compare", atomic=atomic)
+        self.first = GripperNode(api, "/world/grasps/first", atomic=atomic)  # the first round, until the result replaces it
         session.subscribe("scene", lambda _: self._cleared())
         session.subscribe("progress", self._progressed)
         session.subscribe("job", self._job_changed)
+        session.subscribe("first", self._show_first)
         session.subscribe("result", self._show)
         session.subscribe("notice", self._notice)
         session.subscribe("pick", self._picked)
         session.subscribe("colours", self._recolour)
 
     def _cleared(self) -> None:
-        for node in (self.denoising, self.detected, self.compared):
+        for node in (self.denoising, self.first, self.detected, self.compared):
             node.remove()
         s = self.session
         self.readout.content = "" if s.detector else f"**No model loaded:** {s.detector_error}"
@@ -80,9 +82,20 @@ class ResultsPanel:
     def _job_changed(self, running: bool) -> None:
         if not running:
             self.denoising.remove()
+            self.first.remove()
+
+    def _show_first(self, early: Result) -> None:
+        """The first round's grippers, checked and coloured, while the rest of the candidates are drawn."""
+        self.denoising.remove()
+        if self.detected.shown:
+            self.detected.remove()
+        det = early.detection
+        self.first.show(det.poses, det.widths, early.colours())
+        self.readout.content = readouts.first_look(early)
 
     def _show(self, result: Result) -> None:
         self.denoising.remove()
+        self.first.remove()
         det = result.detection
         self.detected.show(det.poses, det.widths, result.colours())
         if result.compare is not None:

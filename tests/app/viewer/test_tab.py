@@ -285,3 +285,21 @@ def test_a_segmenting_checkpoint_shows_its_segmentation(server, tmp_path):
     assert tab.results._segment_node is not None
     tab.results.show_segment.value = False
     assert tab.results._segment_node is None
+
+
+def test_the_first_rounds_grippers_show_early_then_give_way_to_the_result(tab):
+    """Progressive results: the first round's checked grippers, with a readout naming the stage, then the final result."""
+    seen = []
+    tab.session.subscribe("first", lambda r: seen.append(("first", r, tab.results.readout.content, tab.results.first.shown)))
+    tab.session.subscribe("result", lambda r: seen.append(("result", r, None, None)))
+    tab.prompt.n_slider.value = 8
+    tab.prompt.prompt.value = tab.session.scene.prompts[0]
+    final = tab.session.wait()
+    assert [kind for kind, *_ in seen] == ["first", "result"]
+    _, early, readout, drawn = seen[0]
+    assert drawn, "the first round's grippers are drawn"
+    assert early.delivery.stage.startswith("first 8 of ") and "first look" in readout and "refining" in readout
+    assert len(early.delivery.widths) == 8 and early.metrics == {}, "an early result is checked, not scored"
+    assert not tab.results.first.shown, "the final grippers replace the early ones"
+    assert "first 8 were shown at" in tab.results.readout.content
+    assert final.delivery.stage == "" and final.metrics
