@@ -92,7 +92,7 @@ def measure(session: ViewerSession, detector: Detector, repeats: int) -> dict:
             bare.append(_bare(detector, session.scene.points, prompt, 1000 + i, npg))
             t0 = time.perf_counter()
             n_first = len(firsts)
-            session.detect(DetectSettings(prompt=prompt, npg=npg))
+            session.detect(DetectSettings(prompt=prompt, npg=npg, seed=session.last_seed))  # the seed box keeps its value
             session.wait()
             open_final.append(time.perf_counter() - t0)
             if len(firsts) > n_first:

@@ -18,7 +18,8 @@ Measured on 2 cores (the pipeline on the demo scenes, medians; the table is in d
   thread**; nothing in the product runs torch ops concurrently.
 
 Override: ``LGRASP6D_THREADS=N`` fixes torch's thread count (``auto``, the default, follows the
-load); ``OMP_NUM_THREADS`` and friends still bound what the libraries start. Where ``/proc/stat``
+load); under ``auto`` a set ``OMP_NUM_THREADS`` is the most torch is given (parallel evaluations
+started with ``OMP_NUM_THREADS=1`` stay on one thread each). Where ``/proc/stat``
 is missing (not Linux) the policy uses every core, as torch does.
 """
 
@@ -123,6 +124,9 @@ def torch_threads(others: float | None = None, n_cores: int | None = None) -> in
         except ValueError:
             raise ValueError(f"{ENV} must be a number of threads or 'auto', got {fixed!r}") from None
     n = cores() if n_cores is None else n_cores
+    cap = os.environ.get("OMP_NUM_THREADS", "").strip()
+    if cap.isdigit() and int(cap) > 0:  # the user bounded OpenMP for this process: never more than that
+        n = min(n, int(cap))
     load = _MONITOR.others() if others is None else others
     return max(1, min(n, int(n - load + 0.5)))
 

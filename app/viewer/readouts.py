@@ -35,7 +35,8 @@ def summary(r: Result) -> str:
         kind,
         f"{sampler} · {guidance} · seed {s.seed}",
         f"encode {t['encode'] * 1000:.0f} ms · ground {t.get('ground', 0.0) * 1000:.0f} ms · sample {t['sample'] * 1000:.0f} ms · checks {t['check'] * 1000:.0f} ms"
-        f" · repair {t['repair'] * 1000:.0f} ms · score {t['score'] * 1000:.0f} ms · total {t['total'] * 1000:.0f} ms",
+        f" · repair {t['repair'] * 1000:.0f} ms · score {t['score'] * 1000:.0f} ms · total {t['total'] * 1000:.0f} ms"
+        + (f" · {out.threads} torch thread{'s' if out.threads != 1 else ''}" if out.threads else ""),
         " · ".join(f"{k}: {v}" for k, v in counts.items() if v),
     ]
     if "first" in t:

@@ -47,6 +47,7 @@ from model.grounding.ground import Grounder, Grounding
 from model.sampling.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points, _digest
 from model.sampling.guidance import GuidanceForm
 from model.sampling.plan import DetectionPlan, DetectRequest, progress_interval
+from model.sampling.candidates import Candidates, sample_rounds
 from model.sampling.target import centroid_target
 from model.threads import apply_process_policy, use_threads
 from model.geometry.grasp import MAX_WIDTH, poses_to_vectors, twin_distance_matrix
@@ -274,65 +275,6 @@ def deliver_order(passed: np.ndarray, score: np.ndarray, n: int, on_target: np.n
     return order[:n]
 
 
-def sample_rounds(plan: DetectionPlan) -> list[tuple[int, int]]:
-    """The rows of ``plan.samples`` drawn in each round when a caller shows a first round early: the first
-    ``n`` (one delivery's worth), then the rest.
-
-    Only a deterministic sampler (DDIM) splits: its rows are the ones a single batch draws (up to float
-    rounding), so a viewer that shows the first round gets the grasps the API returns. DDPM draws noise
-    at every step and runs in one round. A second round costs about 45 ms more in all (20 more steps'
-    fixed cost, measured on the demo scenes), so callers that show nothing early draw one batch.
-    """
-    n = plan.request.n if plan.request is not None else plan.samples
-    if plan.sampler != "ddim" or plan.samples <= n:
-        return [(0, plan.samples)]
-    return [(0, n), (n, plan.samples)]
-
-
-class _Drawn:
-    """The candidates of one detection drawn so far, with their checks and the evaluator's probabilities kept."""
-
-    def __init__(self, plan: DetectionPlan, request: DetectRequest, pts: np.ndarray, xyz: np.ndarray, scene: EncodedScene,
-                 chosen: np.ndarray | None, grounding: Grounding | None) -> None:
-        self.plan, self.request, self.pts, self.xyz, self.scene = plan, request, pts, xyz, scene
-        self.chosen, self.grounding = chosen, grounding
-        self.parts: list[Detection] = []
-        self.collides = np.zeros(0, bool)
-        self.held = np.zeros(0, int)
-        self.widths = np.zeros(0)
-        self.sample_s = self.check_s = 0.0
-        self._probs = np.zeros(0)
-
-    def add(self, part: Detection, sample_s: float) -> None:
-        """A round's samples: checked now (stage 2) and added."""
-        start = time.perf_counter()
-        collides, held = check(self.xyz, part.poses, part.widths)
-        self.check_s += time.perf_counter() - start
-        self.sample_s += sample_s
-        self.parts.append(part)
-        self.collides, self.held = np.concatenate([self.collides, collides]), np.concatenate([self.held, held])
-        self.widths = np.concatenate([self.widths, part.widths])
-
-    def detection(self) -> Detection:
-        """Every candidate so far as one :class:`Detection` (rows in draw order)."""
-        if len(self.parts) == 1:
-            return self.parts[0]
-        p = self.parts
-        return Detection(np.concatenate([d.poses for d in p]), np.concatenate([d.widths for d in p]),
-                         np.concatenate([d.vectors for d in p]), p[0].encode_s, sum(d.sample_s for d in p),
-                         sum(d.total_s for d in p), p[0].negative)
-
-    def probs(self, m: int) -> np.ndarray:
-        """``(m,)`` the evaluator's kept probabilities (NaN where none is kept)."""
-        out = np.full(m, np.nan)
-        out[:len(self._probs)] = self._probs
-        return out
-
-    def keep_probs(self, probs: np.ndarray, moves: Sequence[str]) -> None:
-        """Keep the probabilities of candidates as drawn (a repaired one's pose is not its raw pose)."""
-        self._probs = np.where(np.array([not m for m in moves], bool), probs, np.nan)
-
-
 # -- the pipeline -----------------------------------------------------------------------------------
 class Pipeline:
     """A detector (and the grasp evaluator its checkpoint carries) behind :meth:`run`; one per process is enough."""
@@ -393,7 +335,7 @@ class Pipeline:
         t_ground = time.perf_counter()
         xyz = pts[:, :3].astype(np.float64)
         text = self.detector.encode_text([plan.prompt])[0]
-        drawn = _Drawn(plan, request, pts, xyz, scene, chosen, grounding)
+        drawn = Candidates(plan, request, pts, xyz, scene, chosen, grounding)
         before = {"encode": t_enc - start, "ground": t_ground - t_enc}
         first_s = None
         rounds = sample_rounds(plan) if on_first is not None else [(0, plan.samples)]
@@ -411,7 +353,7 @@ class Pipeline:
             delivery.timings["first"] = first_s
         return delivery
 
-    def _deliver(self, drawn: _Drawn, text: Any, start: float, before: dict[str, float], stage: str = "") -> Delivery:
+    def _deliver(self, drawn: Candidates, text: Any, start: float, before: dict[str, float], stage: str = "") -> Delivery:
         """Repair, score and order the candidates drawn so far into a delivery (``stage``: "" for the final one);
         ``before``: the seconds the scene's encoding and the grounding took."""
         plan, request, xyz, pts, scene = drawn.plan, drawn.request, drawn.xyz, drawn.pts, drawn.scene

@@ -12,7 +12,8 @@ from model.errors import InputError
 from model.io.ga6d_io import Dataset
 from model.sampling.detector import Detector
 from model.sampling.diffusion import Schedule, sample
-from model.sampling.pipeline import Pipeline, sample_rounds
+from model.sampling.candidates import sample_rounds
+from model.sampling.pipeline import Pipeline
 from model.sampling.plan import DetectRequest
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 import time
 
 import pytest
@@ -14,6 +15,7 @@ from model import threads
 
 def test_the_free_cores_go_to_torch(monkeypatch):
     monkeypatch.delenv(threads.ENV, raising=False)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     assert threads.torch_threads(others=0.0, n_cores=2) == 2
     assert threads.torch_threads(others=0.3, n_cores=2) == 2, "a core less than half taken still counts as free"
     assert threads.torch_threads(others=1.0, n_cores=2) == 1, "one busy process on two cores: one thread (two collapse)"
@@ -21,10 +23,17 @@ def test_the_free_cores_go_to_torch(monkeypatch):
     assert threads.torch_threads(others=1.0, n_cores=8) == 7
 
 
+def test_omp_num_threads_caps_the_automatic_count(monkeypatch):
+    monkeypatch.delenv(threads.ENV, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert threads.torch_threads(others=0.0, n_cores=8) == 1, "parallel evaluations started at one thread each stay there"
+
+
 def test_the_override_fixes_the_count_and_a_bad_one_says_so(monkeypatch):
     monkeypatch.setenv(threads.ENV, "3")
     assert threads.torch_threads(others=2.0, n_cores=2) == 3
     monkeypatch.setenv(threads.ENV, "auto")
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     assert threads.torch_threads(others=0.0, n_cores=2) == 2
     monkeypatch.setenv(threads.ENV, "many")
     with pytest.raises(ValueError, match="LGRASP6D_THREADS"):
@@ -60,3 +69,28 @@ def test_the_monitor_sees_another_process_keeping_a_core_busy_and_not_our_own_wo
         time.sleep(1.2)
         loaded = monitor.others()
     assert loaded >= own + 0.6, f"one spinning process read as {loaded:.2f} cores against {own:.2f} before"
+
+
+def test_the_thread_count_the_load_picks_does_not_change_the_grasps(ckpt, monkeypatch):
+    """A seed means the same grasps on a quiet machine (2 threads) and a busy one (1 thread)."""
+    import numpy as np
+
+    from model.io.ga6d_io import Dataset
+    from model.sampling.detector import Detector
+    from model.sampling.pipeline import Pipeline
+    from model.sampling.plan import DetectRequest
+
+    ds = Dataset(Path(__file__).resolve().parents[2] / "scenes")
+    points = ds.load_points(ds.scene_ids()[0])
+    detector = Detector.from_checkpoint(ckpt)
+    before = torch.get_num_threads()
+    out = {}
+    try:
+        for n in ("1", "2"):
+            monkeypatch.setenv(threads.ENV, n)
+            out[n] = Pipeline(detector).run(points, DetectRequest("grasp the bowl", n=8, steps=4, seed=3))
+            assert out[n].threads == int(n)
+    finally:
+        torch.set_num_threads(before)
+    np.testing.assert_array_equal(out["1"].raw.vectors, out["2"].raw.vectors)
+    np.testing.assert_array_equal(out["1"].poses, out["2"].poses)
