@@ -69,12 +69,15 @@ def terms(parts: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         "duplicate_2d": -np.log(parts["duplicate_2d"] + 0.05),
         "evaluator_low": np.where(np.isnan(parts["evaluator"]), np.nan, -np.log(p / (1 - p))),
         "model_far": np.log1p(parts["agreement"]),  # NaN without a model: the term then counts as on a clean label
+        # terms added for 6-D labels without a 2D source (issue 34); a model fitted before them gives them no weight
+        "from_behind": parts.get("facing", np.full(len(ratio), np.nan)),
+        "copied": -np.log(parts.get("copy", np.full(len(ratio), np.nan)) + 0.05),
     }
 
 
 TERMS = tuple(terms({k: np.zeros(1) for k in (
     "held", "other_share", "table_share", "clearance", "width_ratio", "excess", "antipodal", "duplicate", "duplicate_2d",
-    "evaluator", "agreement")}))
+    "evaluator", "agreement", "facing", "copy")}))
 
 
 def _describe(term: str, parts: dict[str, float]) -> str:
@@ -94,6 +97,8 @@ def _describe(term: str, parts: dict[str, float]) -> str:
         "duplicate_2d": f"its rectangle nearly repeats another one (distance {parts['duplicate_2d']:.2f})",
         "evaluator_low": f"the evaluator gives it P(success) {parts['evaluator']:.2f}",
         "model_far": f"no model grasp nearby (distance {parts['agreement']:.1f})",
+        "from_behind": f"reaches from the side the camera cannot see (facing {parts['facing']:.2f})",
+        "copied": f"a copy of another label, width included (distance {parts['copy']:.2f})",
     }[term]
 
 
@@ -183,8 +188,13 @@ def load(path: Path = WEIGHTS_FILE) -> DoubtModel:
         doc = json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise LGrasp6DError(f"cannot read the doubt model {path} ({exc})") from None
-    if doc.get("format") != FORMAT or list(doc.get("terms", [])) != list(TERMS):
+    known = list(doc.get("terms", []))
+    if doc.get("format") != FORMAT or not known or known != list(TERMS[:len(known)]):
         raise LGrasp6DError(f"{path} is not a {FORMAT} model over the terms {', '.join(TERMS)}")
-    return DoubtModel({k: float(v) for k, v in doc["weights"].items()}, float(doc["bias"]),
-                      {k: float(v) for k, v in doc["clean_mean"].items()}, str(doc.get("fitted_on", "")),
-                      {k: [float(x) for x in q] for k, q in doc["quantiles"].items()}, int(doc["n_clean"]))
+    # a model fitted before later terms existed gives them no weight (their surprisal sits at its clean mean)
+    missing = TERMS[len(known):]
+    return DoubtModel({**{k: float(v) for k, v in doc["weights"].items()}, **{k: 0.0 for k in missing}}, float(doc["bias"]),
+                      {**{k: float(v) for k, v in doc["clean_mean"].items()}, **{k: 0.0 for k in missing}},
+                      str(doc.get("fitted_on", "")),
+                      {**{k: [float(x) for x in q] for k, q in doc["quantiles"].items()},
+                       **{k: [0.0] * len(TAIL_PROBS) for k in missing}}, int(doc["n_clean"]))

@@ -17,7 +17,12 @@ still suspect. Per grasp, in its own frame (x the closing axis, z the approach):
   contacts (the object points nearest each finger); 1 is a grip square on both faces;
 * ``duplicate``: the grasp distance (:func:`grasp_distance`) to the object's nearest other grasp;
   ``duplicate_2d`` the same between the source rectangles (:func:`rect_distance`), which a depth
-  edge under a jittered copy cannot hide.
+  edge under a jittered copy cannot hide; ``copy`` the same as ``duplicate`` with the widths'
+  difference added (1 mm a unit): a copied label keeps its width, a neighbouring one rarely does;
+* ``facing``: minus the cosine between the approach axis and the camera's line of sight to the
+  grasp (camera-frame clouds: the camera at the origin). A gripper reaching from the unseen side,
+  through the object or the table, faces the camera (``facing`` near 1); the cloud cannot show the
+  collision there, since nothing behind the surface was seen.
 """
 
 from __future__ import annotations
@@ -28,7 +33,8 @@ from scipy.spatial import cKDTree
 from model.geometry.gripper import CLOSING_HALF_Y, FINGER_TIP, RADIUS, SPAN, STEM_TOP, needed_widths, slab_candidates
 
 FEATURES = ("held", "other_share", "table_share", "clearance", "width_ratio", "excess", "antipodal", "duplicate",
-            "duplicate_2d")
+            "duplicate_2d", "facing", "copy")
+COPY_WIDTH_SCALE = 0.001  # m of width difference that count as one unit of grasp distance for ``copy``
 NEAR = 0.01  # m: points this far beyond a finger's surface count for its clearance
 MAX_CLEARANCE = 0.02  # m: reported when no point is nearer
 NORMAL_NEIGHBOURS = 12
@@ -53,6 +59,34 @@ def cloud_normals(xyz: np.ndarray, k: int = NORMAL_NEIGHBOURS) -> np.ndarray:
     nb = xyz[idx] - xyz[idx].mean(1, keepdims=True)
     _, vecs = np.linalg.eigh(np.einsum("pki,pkj->pij", nb, nb))
     return vecs[:, :, 0]
+
+
+class LazyNormals:
+    """The cloud's normals (as :func:`cloud_normals` computes them), each computed the first time it is indexed.
+
+    The antipodal part needs normals at the grasps' contacts only, a few hundred of a cloud's
+    thousands of points: computing them all was 40 % of a scene's doubt time.
+    """
+
+    def __init__(self, xyz: np.ndarray, k: int = NORMAL_NEIGHBOURS) -> None:
+        self.xyz = np.asarray(xyz, float)
+        self.k = min(k, len(self.xyz))
+        self._tree: cKDTree | None = None
+        self._done = np.zeros(len(self.xyz), bool)
+        self._normals = np.zeros_like(self.xyz)
+
+    def __getitem__(self, idx: np.ndarray) -> np.ndarray:
+        idx = np.asarray(idx, np.intp)
+        need = np.unique(idx[~self._done[idx]])
+        if len(need) and len(self.xyz) >= 3:
+            if self._tree is None:
+                self._tree = cKDTree(self.xyz)
+            _, nb_idx = self._tree.query(self.xyz[need], self.k)
+            nb = self.xyz[nb_idx] - self.xyz[nb_idx].mean(1, keepdims=True)
+            _, vecs = np.linalg.eigh(np.einsum("pki,pkj->pij", nb, nb))
+            self._normals[need] = vecs[:, :, 0]
+        self._done[need] = True
+        return self._normals[idx]
 
 
 def grasp_centres(poses: np.ndarray) -> np.ndarray:
@@ -97,7 +131,7 @@ def rect_duplicates(rects: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return d.min(1)
 
 
-def grasp_features(xyz: np.ndarray, labels: np.ndarray, normals: np.ndarray, obj: int,
+def grasp_features(xyz: np.ndarray, labels: np.ndarray, normals: np.ndarray | LazyNormals, obj: int,
                    poses: np.ndarray, widths: np.ndarray, surface: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Each of :data:`FEATURES` as an ``(M,)`` array for grasps ``poses``/``widths`` of object ``obj``.
 
@@ -151,6 +185,10 @@ def grasp_features(xyz: np.ndarray, labels: np.ndarray, normals: np.ndarray, obj
         d = grasp_distance(poses, poses)
         np.fill_diagonal(d, np.inf)
         out["duplicate"] = d.min(1)
+        out["copy"] = (d + np.abs(widths[:, None] - widths[None]) / COPY_WIDTH_SCALE).min(1)
     else:
-        out["duplicate"] = np.full(m, 100.0)
+        out["duplicate"] = out["copy"] = np.full(m, 100.0)
+    centres = grasp_centres(poses)
+    sight = centres / np.maximum(np.linalg.norm(centres, axis=1, keepdims=True), 1e-9)
+    out["facing"] = -np.einsum("mi,mi->m", poses[:, :3, 2], sight)
     return out

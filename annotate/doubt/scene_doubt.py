@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from annotate.doubt.doubt import Doubt, DoubtModel, load
-from annotate.doubt.doubt_features import cloud_normals, grasp_features, point_labels, rect_duplicates
+from annotate.doubt.doubt_features import LazyNormals, grasp_features, point_labels, rect_duplicates
 from annotate.lift.lift import LiftedScene
 from annotate.doubt.model_opinion import ModelOpinion
 
@@ -19,7 +19,7 @@ def object_parts(lifted: LiftedScene, obj: int, idx: np.ndarray, opinion: ModelO
     xyz = lifted.points[:, :3]
     if "labels" not in cache:
         cache["labels"] = point_labels(len(xyz), lifted.masks)
-        cache["normals"] = cloud_normals(xyz)
+        cache["normals"] = LazyNormals(xyz)
     o = lifted.objects[obj]
     parts = grasp_features(xyz, cache["labels"], cache["normals"], obj, o.poses[idx], o.widths[idx], lifted.dense.get(obj))
     parts["duplicate_2d"] = rect_duplicates(o.rects, idx)

@@ -203,6 +203,16 @@ class ReviewStore:
                     (scene, int(obj), k, float(d.doubt), json.dumps(d.parts, sort_keys=True), json.dumps(list(d.reasons)))
                     for k, d in enumerate(doubts)])
 
+    def set_meta(self, key: str, value: str) -> None:
+        """Keep ``value`` under ``key`` in the store's own table (an import's record of what it has done)."""
+        con = self._con()
+        with con:
+            con.execute("INSERT INTO meta VALUES (?, ?) ON CONFLICT (key) DO UPDATE SET value = excluded.value", (key, value))
+
+    def get_meta(self, key: str) -> str | None:
+        row = self._con().execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else row[0]
+
     # ------------------------------------------------------------------------------- reading
     _SELECT = """
         SELECT g.scene, g.obj, g.idx, g.auto, g.reason, g.pose, g.width, d.status, d.id, d.reviewer, d.at,

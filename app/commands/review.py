@@ -1,7 +1,9 @@
-"""``lgrasp6d review``: accept / reject lifted grasps from a script, exactly as the viewer's Annotate mode does.
+"""``lgrasp6d review``: accept / reject grasps from a script, exactly as the viewer's Annotate mode does.
 
 ``--queue`` prints the review queue (:mod:`annotate.review.review_queue`), most doubtful first: the same
-queue the Annotate panel steps through in doubt order.
+queue the Annotate panel steps through in doubt order. ``--init DATASET`` imports a Grasp-Anything-6D
+dataset's own grasp files into a review store, with cloud-only doubts and the model's opinion
+(:mod:`annotate.review.ga6d_import`; idempotent and resumable, decisions kept on a re-run).
 """
 
 from __future__ import annotations
@@ -24,7 +26,14 @@ def _indices(text: str | None) -> list[int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--store", required=True, help="review store (review.sqlite)")
+    parser.add_argument("--store", help="review store (review.sqlite); with --init, default DATASET/review.sqlite")
+    parser.add_argument("--init", metavar="DATASET",
+                        help="import the grasp files of a Grasp-Anything-6D dataset into the store (created if missing), "
+                             "each grasp with its doubt; a re-run resumes and keeps every decision")
+    parser.add_argument("--workers", type=int, default=1, help="with --init: processes computing doubts (default 1)")
+    parser.add_argument("--no-model", action="store_true",
+                        help="with --init: doubts from the cloud alone, without the detector's opinion (fast)")
+    parser.add_argument("--checkpoint", help="with --init: the detector whose opinion counts (default: the shipped one)")
     parser.add_argument("--scene", help="scene id")
     parser.add_argument("--object", type=int, help="object index")
     parser.add_argument("--accept", help="grasp indices to accept, e.g. 0,3,5")
@@ -56,7 +65,41 @@ def _print_queue(store: ReviewStore, args: argparse.Namespace) -> int:
     return 0
 
 
+def _init(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from annotate.review.ga6d_import import import_dataset
+    from annotate.review.review_store import default_store_path
+    from model.io.ga6d_io import Dataset
+
+    if args.workers < 1:
+        raise ReviewError(f"--workers must be at least 1, got {args.workers}")
+    path = args.store or default_store_path(args.init)
+    store = ReviewStore(path, create=True)
+    dataset = Dataset(args.init)
+    total = sum(1 for s in dataset.scene_ids() if dataset.files(s).grasps)
+    with tqdm(total=total, unit="scene", desc="review --init", disable=args.json) as bar:
+        report = import_dataset(args.init, store, with_model=not args.no_model, checkpoint=args.checkpoint,
+                                workers=args.workers, progress=bar.update)
+    if args.json:
+        print(json.dumps({"store": str(path), **report.to_json()}))
+        return 0
+    print(f"{path}: {report.scenes} scenes with grasps; {report.written} imported now ({report.grasps} grasps, "
+          f"{report.unscored} without a doubt score), {report.resumed} already imported and unchanged")
+    for p in report.problems:
+        print(f"  problem: {p['file']}: {p['reason']}")
+    left = store_errors_left(store)
+    print(f"{left.waiting} grasps wait for review; about {left.expected:.1f} wrong labels expected among them")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.init:
+        if args.accept or args.reject or args.undo or args.queue:
+            raise ReviewError("--init imports only; review the queue in a separate call")
+        return _init(args)
+    if not args.store:
+        raise ReviewError("--store is required (or --init DATASET to create one)")
     store = ReviewStore(args.store)
     reviewer = args.reviewer or getpass.getuser()
     accept, reject = _indices(args.accept), _indices(args.reject)

@@ -38,6 +38,14 @@ class FolderSource:
         with os.scandir(self.folder) as it:
             return [e.name for e in it if not e.name.startswith(".")]
 
+    def stamp(self, name: str) -> str:
+        """Size and modification time of a file ("" when it cannot be read): tells a changed file from the one seen."""
+        try:
+            st = (self.folder / name).stat()
+        except OSError:
+            return ""
+        return f"{st.st_size}:{st.st_mtime_ns}"
+
     def read(self, name: str) -> bytes:
         path = self.folder / name
         label = str(path)
@@ -84,6 +92,11 @@ class ZipSource:
 
     def names(self) -> list[str]:
         return [n for n in self._members if not n.startswith(".")]
+
+    def stamp(self, name: str) -> str:
+        """Size and CRC of a member: tells a changed file from the one seen."""
+        info = self._members.get(name)
+        return "" if info is None else f"{info.file_size}:{info.CRC}"
 
     def read(self, name: str) -> bytes:
         info = self._members[name]

@@ -278,6 +278,14 @@ class Dataset:
     def _read(self, kind: str, name: str) -> bytes:
         return self._sources[kind].read(name)
 
+    def stamp(self, kind: str, name: str) -> str:
+        """A file's size and modification time (folder) or size and CRC (zip): what a resumed import compares."""
+        return self._sources[kind].stamp(name)
+
+    def read_bytes(self, kind: str, name: str) -> bytes:
+        """A file's bytes as stored (folder or zip member), unvalidated: for copying a dataset part unchanged."""
+        return self._read(kind, name)
+
     # -- typed loaders: each validates and raises DatasetError naming the file
 
     def load_points(self, scene_id: str) -> np.ndarray | None:

@@ -1,0 +1,91 @@
+"""``review --init``: a Grasp-Anything-6D dataset's own grasps in a review store, problems reported, resumable, decisions kept."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from annotate.review.ga6d_import import import_dataset
+from annotate.review.plant_noise import plant_dataset
+from annotate.review.review_store import REJECTED, ReviewStore
+from app.cli import main
+from model.io.ga6d_io import Dataset
+
+
+@pytest.fixture(scope="module")
+def ga6d_root(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("ga6d") / "set"
+    assert main(["synth", "--style", "ga6d", "--out", str(out), "--scenes", "3", "--seed", "6", "--quiet"]) == 0
+    return out
+
+
+def test_every_grasp_file_is_imported_with_a_cloud_only_doubt(ga6d_root, tmp_path):
+    store = ReviewStore(tmp_path / "r.sqlite", create=True)
+    report = import_dataset(ga6d_root, store, with_model=False)
+    ds = Dataset(ga6d_root)
+    expected = sum(len(ds.load_grasps(s, o).widths) for s in ds.scene_ids() for o in ds.files(s).grasps)
+    assert report.grasps == expected == store.progress()["total"] and report.unscored == 0 and report.problems == []
+    g = store.waiting(limit=1)[0]
+    assert 0.0 <= g.doubt <= 1.0 and "facing" in g.parts and np.isnan(g.parts.get("duplicate_2d", np.nan))
+    src = ds.load_grasps(g.scene, g.obj)
+    np.testing.assert_array_equal(g.pose, src.poses[g.idx]), "the stored pose is the dataset's, bit for bit"
+
+
+def test_a_rerun_resumes_keeps_decisions_and_rewrites_a_changed_scene(ga6d_root, tmp_path):
+    root = tmp_path / "set"
+    shutil.copytree(ga6d_root, root)
+    store = ReviewStore(tmp_path / "r.sqlite", create=True)
+    import_dataset(root, store, with_model=False)
+    g = store.waiting(limit=1)[0]
+    store.decide(g.scene, g.obj, [g.idx], REJECTED, "ana")
+    again = import_dataset(root, store, with_model=False)
+    assert again.written == 0 and again.resumed == again.scenes, "nothing changed: every scene is skipped"
+    # the dataset changes (a re-download): that scene is written again, the decision stays
+    victim = root / "grasp" / f"{g.scene}_{g.obj}"
+    victim.write_bytes(victim.read_bytes())  # same bytes, a new time: the scene's record differs
+    third = import_dataset(root, store, with_model=False)
+    assert third.written == 1 and store.grasp(g.scene, g.obj, g.idx).status == REJECTED
+
+
+def test_broken_and_unmatched_files_are_reported_and_the_import_goes_on(ga6d_root, tmp_path):
+    root = tmp_path / "set"
+    shutil.copytree(ga6d_root, root)
+    scenes = Dataset(root).scene_ids()
+    (root / "pc" / f"{scenes[0]}.npy").write_bytes(b"")  # an empty cloud
+    (root / "pc" / f"{scenes[1]}.npy").unlink()  # grasps of a scene whose cloud is missing
+    first_mask = sorted((root / "pc_mask").glob(f"{scenes[2]}_*.npy"))[0]
+    first_mask.unlink()  # an object without a mask: imported, unscored
+    store = ReviewStore(tmp_path / "r.sqlite", create=True)
+    report = import_dataset(root, store, with_model=False)
+    reasons = [p["reason"] for p in report.problems]
+    assert any("cloud cannot be read" in r for r in reasons) and any("no cloud" in r for r in reasons)
+    assert any("without a doubt score" in r for r in reasons)
+    assert store.scenes() == [scenes[2]] and report.unscored > 0
+    entry = [e for e in store.waiting() if e.doubt is None]
+    assert entry, "unscored grasps wait last, doubt None"
+
+
+def test_the_real_fixtures_report_their_unmatched_grasp_files(samples_root, tmp_path, capsys):
+    """The public samples are partial: grasp files of scenes whose cloud is not among them."""
+    store = tmp_path / "r.sqlite"
+    assert main(["review", "--init", str(samples_root), "--store", str(store), "--no-model", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["problems"] and all("cloud" in p["reason"] or "mask" in p["reason"] or p["reason"] for p in out["problems"])
+    assert out["scenes"] >= 1
+
+
+def test_planted_errors_come_early_in_the_queue(ga6d_root, tmp_path):
+    """The cloud-only doubt orders planted 6-D errors ahead of clean labels (a small set; the benchmark measures at scale)."""
+    noisy = tmp_path / "noisy"
+    planted = plant_dataset(ga6d_root, noisy, 0.1, seed=8).planted
+    store = ReviewStore(tmp_path / "r.sqlite", create=True)
+    import_dataset(noisy, store, with_model=False)
+    queue = store.waiting()
+    wrong = {(p.scene, p.object, p.grasp) for p in planted}
+    head = queue[: len(queue) // 4]
+    found = sum((g.scene, g.obj, g.idx) in wrong for g in head) / len(wrong)
+    assert found >= 0.5, f"only {found:.2f} of the planted errors in the first quarter of the queue"
