@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from annotate.review.review_store import ACCEPTED, AUTO_OK, ReviewStore
+from annotate.review.review_store import ACCEPTED, AUTO_OK, AUTO_REJECTED, REJECTED, ReviewStore
 from model.io import ga6d_io
 from model.io.atomic import _UMASK, write_atomic
 from model.errors import InputError
@@ -34,8 +34,14 @@ class ExportReport:
     not_exported: int
 
 
-def export_reviewed(store: ReviewStore, data: str | os.PathLike, out: str | os.PathLike, *, include_auto_ok: bool = False) -> ExportReport:
-    """Write ``out`` from the lifted dataset ``data`` and the decisions in ``store``."""
+def export_reviewed(store: ReviewStore, data: str | os.PathLike, out: str | os.PathLike, *, include_auto_ok: bool = False,
+                    include_all: bool = False) -> ExportReport:
+    """Write ``out`` from the lifted dataset ``data`` and the decisions in ``store``.
+
+    ``include_all``: every grasp with a valid pose, rejected ones too, so ``review.json`` carries every
+    decision to a store made from the export (``lgrasp6d review --init OUT`` restores them: a lossless round trip).
+    Each exported grasp's record names its row in the exported file (``exported_index``).
+    """
     data, out = Path(data), Path(out)
     if out.resolve() == data.resolve():
         raise InputError("--out must be a new folder, not the lifted dataset itself")
@@ -44,7 +50,7 @@ def export_reviewed(store: ReviewStore, data: str | os.PathLike, out: str | os.P
     out.parent.mkdir(parents=True, exist_ok=True)
     final, out = out, Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     try:
-        report = _write_export(store, data, out, include_auto_ok)
+        report = _write_export(store, data, out, include_auto_ok, include_all)
         os.chmod(out, 0o777 & ~_UMASK)  # mkdtemp makes 0700
         if final.exists():
             final.rmdir()  # empty (checked above)
@@ -55,9 +61,11 @@ def export_reviewed(store: ReviewStore, data: str | os.PathLike, out: str | os.P
     return report
 
 
-def _write_export(store: ReviewStore, data: Path, out: Path, include_auto_ok: bool) -> ExportReport:
+def _write_export(store: ReviewStore, data: Path, out: Path, include_auto_ok: bool, include_all: bool = False) -> ExportReport:
     dataset = ga6d_io.Dataset(data)
     keep = {ACCEPTED, AUTO_OK} if include_auto_ok else {ACCEPTED}
+    if include_all:
+        keep = {ACCEPTED, AUTO_OK, REJECTED, AUTO_REJECTED}
     by_object: dict[tuple[str, int], list] = defaultdict(list)
     records, skipped = [], 0
     for g in store.grasps():
@@ -70,6 +78,7 @@ def _write_export(store: ReviewStore, data: Path, out: Path, include_auto_ok: bo
                 record["not_exported"] = f"{g.reason or 'width'}: no valid gripper pose to write"
                 skipped += 1
             else:
+                record["exported_index"] = len(by_object[(g.scene, g.obj)])
                 by_object[(g.scene, g.obj)].append(g)
         records.append(record)
     scenes = sorted({g.scene for g in store.grasps()})
@@ -91,6 +100,7 @@ def _write_export(store: ReviewStore, data: Path, out: Path, include_auto_ok: bo
             ga6d_io.write_grasps(out, sid, obj, np.stack([g.pose for g in kept]), np.array([g.width for g in kept]))
             total += len(kept)
         ga6d_io.write_points(out, sid, points)
-    payload = json.dumps({"include_auto_ok": include_auto_ok, "grasps": records}, indent=1).encode()
+    payload = json.dumps({"include_auto_ok": include_auto_ok or include_all, "include_all": include_all, "grasps": records},
+                         indent=1).encode()
     write_atomic(out / "review.json", lambda fh: fh.write(payload))
     return ExportReport(len(scenes), total, skipped)

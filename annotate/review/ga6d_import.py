@@ -11,6 +11,10 @@ Real datasets hold truncated and empty files, and grasp files whose cloud is mis
 is reported and the import goes on. A grasp file whose object has no mask is imported unscored
 (``doubt`` null: it comes last in the queue and counts as an even chance of being wrong).
 
+A folder written by ``lgrasp6d export`` carries its decisions in ``review.json``: they are restored on
+the grasps they were made on (by their rows in the exported files; reviewer and time kept), so import,
+decide, export, import keeps every decision.
+
 The import is idempotent and resumable: each scene's files (names, sizes, times) and the doubt
 settings are recorded in the store when its grasps are written, and a re-run skips the scenes whose
 record matches; a changed scene is written again, its decisions kept (:meth:`ReviewStore.put_lifted`).
@@ -25,28 +29,33 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from annotate.doubt.doubt import Doubt, DoubtModel
 from annotate.doubt.doubt_features import LazyNormals, grasp_features, point_labels
-from annotate.doubt.model_opinion import ModelOpinion
-from annotate.review.review_store import ReviewStore
+from annotate.review.review_store import ACCEPTED, REJECTED, ReviewStore, doubt_rows
 from model.errors import LGrasp6DError
 from model.io import ga6d_io
 
+if TYPE_CHECKING:  # torch is imported only when the model's opinion is asked for
+    from annotate.doubt.model_opinion import ModelOpinion
+
 META_PREFIX = "import:"
+# fitted by benchmarks/bench_review_import.py --fit on planted 6-D errors of ga6d-style scenes
+CLOUD_WEIGHTS = Path(__file__).resolve().parents[1] / "doubt" / "doubt_weights_cloud.json"
 CHUNK = 4  # scenes per worker task
 
 
 @dataclass
 class ObjectRows:
-    """One grasp file's grasps, ready for the store (``doubts`` None: unscored)."""
+    """One grasp file's grasps, ready for the store (``doubts``: :func:`doubt_rows`; None: unscored)."""
 
     obj: int
     poses: np.ndarray
     widths: np.ndarray
-    doubts: list[Doubt] | None
+    doubts: list[tuple[float, str, str]] | None
 
 
 @dataclass
@@ -66,11 +75,32 @@ class ImportReport:
     resumed: int = 0  # scenes skipped: already imported with the same files and settings
     grasps: int = 0  # grasps written this run
     unscored: int = 0  # of them, without a doubt
+    restored: int = 0  # decisions carried over from an export's review.json
     problems: list[dict] = field(default_factory=list)  # {"file", "reason"}
 
     def to_json(self) -> dict:
         return {"scenes": self.scenes, "written": self.written, "resumed": self.resumed, "grasps": self.grasps,
-                "unscored": self.unscored, "problems": self.problems}
+                "unscored": self.unscored, "restored": self.restored, "problems": self.problems}
+
+
+def exported_decisions(root: Path) -> dict[tuple[str, int], dict[int, tuple[str, str, float | None]]]:
+    """The decisions an export (``lgrasp6d export``) recorded in ``ROOT/review.json``, by the grasps' rows in its
+    files: ``{(scene, object): {row: (status, reviewer, time)}}``; empty when there is none or it is not ours."""
+    path = root / "review.json"
+    try:
+        doc = json.loads(path.read_text())
+        records = doc["grasps"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    out: dict[tuple[str, int], dict[int, tuple[str, str, float | None]]] = {}
+    for r in records if isinstance(records, list) else []:
+        try:
+            if r.get("status") in (ACCEPTED, REJECTED) and r.get("exported_index") is not None:
+                out.setdefault((str(r["scene"]), int(r["object"])), {})[int(r["exported_index"])] = (
+                    r["status"], str(r.get("reviewer") or "imported"), None if r.get("time") is None else float(r["time"]))
+        except (AttributeError, KeyError, TypeError, ValueError):
+            continue
+    return out
 
 
 def scene_record(dataset: ga6d_io.Dataset, sid: str, settings: str) -> str:
@@ -140,7 +170,7 @@ def read_scene(dataset: ga6d_io.Dataset, sid: str, opinion: ModelOpinion | None,
             parts.update(opinion.score(points, prompt, poses, widths))
         else:
             parts.update(evaluator=np.full(len(widths), np.nan), agreement=np.full(len(widths), np.nan))
-        out.objects.append(ObjectRows(obj, poses, widths, doubts_of(parts, model)))
+        out.objects.append(ObjectRows(obj, poses, widths, doubt_rows(doubts_of(parts, model))))
     return out
 
 
@@ -166,7 +196,11 @@ _WORKER: dict = {}
 
 
 def _init_worker(root: str, clouds: str | None, checkpoint: str | None, with_model: bool, weights: str | None) -> None:
+    from threadpoolctl import threadpool_limits
+
     from annotate.doubt.doubt import load
+
+    threadpool_limits(1)  # one process a core: numpy's own threads would only contend
 
     _WORKER["dataset"] = ga6d_io.Dataset(root, clouds)
     _WORKER["model"] = load(Path(weights)) if weights else load_cloud_model()
@@ -178,24 +212,29 @@ def _work(sids: Sequence[str], settings: str) -> list[SceneImport]:
 
 
 def _opinion(checkpoint: str | None) -> ModelOpinion:
-    from model.sampling.default_checkpoint import load_detector
+    from annotate.doubt.model_opinion import ModelOpinion
+    from model.sampling.default_checkpoint import resolve_checkpoint
+    from model.sampling.detector import Detector
     from model.sampling.pipeline import Pipeline
 
-    return ModelOpinion(Pipeline(load_detector(checkpoint)))
+    return ModelOpinion(Pipeline(Detector.from_checkpoint(resolve_checkpoint(checkpoint), device="cpu")))
 
 
 def load_cloud_model() -> DoubtModel:
     """The doubt model fitted for cloud-only parts (6-D labels without a 2D source), else the lifting one."""
     from annotate.doubt.doubt import WEIGHTS_FILE, load
 
-    cloud = WEIGHTS_FILE.with_name("doubt_weights_cloud.json")
-    return load(cloud if cloud.is_file() else WEIGHTS_FILE)
+    return load(CLOUD_WEIGHTS if CLOUD_WEIGHTS.is_file() else WEIGHTS_FILE)
 
 
 def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path | None = None, with_model: bool = True,
                    checkpoint: str | None = None, workers: int = 1, weights: str | None = None,
                    progress: Callable[[int], None] | None = None) -> ImportReport:
     """Import every scene's grasp files of ``root`` into ``store`` (see the module docstring); a report of what was done."""
+    if with_model:
+        from model.sampling.default_checkpoint import resolve_checkpoint
+
+        checkpoint = str(resolve_checkpoint(checkpoint))  # a missing model is the caller's error, before any work
     dataset = ga6d_io.Dataset(root, clouds)
     report = ImportReport(problems=[{"file": p.file, "reason": p.reason} for p in dataset.open_problems + dataset.name_problems()])
     model_name = (Path(weights).name if weights else "cloud") + (f"+model:{checkpoint or 'default'}" if with_model else "")
@@ -211,12 +250,17 @@ def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path |
                 progress(1)
             continue
         todo.append(sid)
+    earlier = exported_decisions(Path(root))
     for done in _results(str(root), None if clouds is None else str(clouds), todo, settings, checkpoint, with_model,
                          workers, weights):
+        store.put_objects(done.scene, [(r.obj, r.poses, r.widths, [None] * len(r.widths), r.doubts) for r in done.objects])
         for rows in done.objects:
-            store.put_lifted(done.scene, rows.obj, rows.poses, rows.widths, [None] * len(rows.widths), rows.doubts)
             report.grasps += len(rows.widths)
             report.unscored += 0 if rows.doubts is not None else len(rows.widths)
+            for idx, (status, reviewer, at) in sorted(earlier.get((done.scene, rows.obj), {}).items()):
+                if idx < len(rows.widths) and store.grasp(done.scene, rows.obj, idx).decision_id is None:
+                    store.decide(done.scene, rows.obj, [idx], status, reviewer, at=at)
+                    report.restored += 1
         report.problems.extend(done.problems)
         store.set_meta(META_PREFIX + done.scene, done.record)
         report.written += 1
@@ -242,3 +286,27 @@ def _results(root: str, clouds: str | None, todo: list[str], settings: str, chec
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=args) as pool:
         for part in pool.map(_work, chunks, [settings] * len(chunks)):
             yield from part
+
+
+def review_store_for(root: str | Path, store: str | Path | None = None) -> ReviewStore:
+    """The review store of a Grasp-Anything-6D folder's own grasps (``store``, else ``ROOT/review.sqlite``): opened
+    when it holds grasps, else made now from the folder's grasp files with cloud-only doubts (progress on stderr)."""
+    from tqdm import tqdm
+
+    from annotate.review.review_store import default_store_path
+
+    path = Path(store) if store is not None else default_store_path(root)
+    opened = ReviewStore(path, create=True)
+    if opened.progress()["total"]:
+        return opened
+    dataset = ga6d_io.Dataset(root)
+    total = sum(1 for s in dataset.scene_ids() if dataset.files(s).grasps)
+    if not total:
+        raise LGrasp6DError(f"{root} has no grasp files (grasp/) to review")
+    with tqdm(total=total, unit="scene", desc=f"importing the grasps into {path.name}") as bar:
+        report = import_dataset(root, opened, with_model=False, progress=bar.update)
+    for p in report.problems[:20]:
+        print(f"  problem: {p['file']}: {p['reason']}")
+    if len(report.problems) > 20:
+        print(f"  ... and {len(report.problems) - 20} more problems (`lgrasp6d review --init {root}` lists them all)")
+    return opened

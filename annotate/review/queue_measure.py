@@ -37,11 +37,13 @@ def found_in_prefix(queue: list[GraspReview], truth: dict[Key, str], share: floa
 
 
 def measure_orders(store: ReviewStore, planted: list[PlantedError],
-                   shares: tuple[float, ...] = (0.10, 0.25)) -> dict[str, KindCounts]:
-    """Per kind (and ``"all"``): planted, rejected by the filters, left waiting, found early by doubt and by index order."""
+                   shares: tuple[float, ...] = (0.10, 0.25), kinds: tuple[str, ...] = KINDS,
+                   orders: tuple[str, ...] = ("doubt", "index")) -> dict[str, KindCounts]:
+    """Per kind (and ``"all"``): planted, rejected by the filters, left waiting, found early in each of ``orders``
+    (:meth:`ReviewStore.waiting`'s ``by``)."""
     truth = {(e.scene, e.object, e.row): e.kind for e in planted}
     status = {(g.scene, g.obj, g.idx): g for g in store.grasps()}
-    counts = {k: KindCounts() for k in (*KINDS, "all")}
+    counts = {k: KindCounts() for k in (*kinds, "all")}
     for key, kind in truth.items():
         g = status.get(key)
         for c in (counts[kind], counts["all"]):
@@ -50,7 +52,7 @@ def measure_orders(store: ReviewStore, planted: list[PlantedError],
                 c.filter_rejected += 1
             elif g is not None and g.status == AUTO_OK:
                 c.waiting += 1
-    queues = {"doubt": store.waiting(), "index": store.waiting(by="index")}
+    queues = {name: store.waiting(by=name) for name in orders}
     for name, queue in queues.items():
         for share in shares:
             found = found_in_prefix(queue, truth, share)
@@ -58,6 +60,12 @@ def measure_orders(store: ReviewStore, planted: list[PlantedError],
                 counts[kind].found[f"{name}@{share:.2f}"] += n
                 counts["all"].found[f"{name}@{share:.2f}"] += n
     return counts
+
+
+def scene_switches(queue: list[GraspReview], share: float) -> int:
+    """How often the first ``share`` of ``queue`` moves to another scene (each move loads a cloud in the viewer)."""
+    head = queue[:math.ceil(share * len(queue))]
+    return sum(a.scene != b.scene for a, b in zip(head, head[1:]))
 
 
 @dataclass

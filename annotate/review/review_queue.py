@@ -37,9 +37,10 @@ class QueueEntry:
 
 
 def review_queue(store: ReviewStore, scene: str | None = None, obj: int | None = None,
-                 limit: int | None = None) -> list[QueueEntry]:
-    """The waiting grasps of the store (or one scene, one object), most doubtful first."""
-    rows = store.waiting(scene, obj, None if limit is None else max(0, int(limit)))
+                 limit: int | None = None, by: str = "doubt") -> list[QueueEntry]:
+    """The waiting grasps of the store (or one scene, one object), most doubtful first (``by="scene"``: scene by
+    scene, :meth:`ReviewStore.waiting`)."""
+    rows = store.waiting(scene, obj, None if limit is None else max(0, int(limit)), by=by)
     return [QueueEntry(g.scene, g.obj, g.idx, None if g.doubt is None else float(g.doubt), g.reasons) for g in rows]
 
 

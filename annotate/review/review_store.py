@@ -41,6 +41,7 @@ STORE_NAME = "review.sqlite"
 # in the SQL below (the queue's only home), and it prints as "doubt": null.
 UNSCORED_SORT = -1.0  # sort key: below every doubt in 0..1
 UNSCORED_ERRORS = 0.5  # expected wrong labels per unscored grasp
+DOUBT_BANDS = (0.9, 0.5, 0.2, 0.05)  # the scene-by-scene order's bands of doubt, from the top (lower edges)
 AUTO_OK, AUTO_REJECTED, ACCEPTED, REJECTED = "auto_ok", "auto_rejected", "accepted", "rejected"
 DECISIONS = (ACCEPTED, REJECTED)
 SCHEMA_VERSION = 2
@@ -62,6 +63,7 @@ CREATE TABLE IF NOT EXISTS doubts (
     FOREIGN KEY (scene, obj, idx) REFERENCES grasps (scene, obj, idx) ON DELETE CASCADE
 );
 CREATE INDEX IF NOT EXISTS doubts_order ON doubts (doubt DESC, scene, obj, idx);
+CREATE INDEX IF NOT EXISTS doubts_scene ON doubts (scene, doubt DESC, obj, idx);
 CREATE TABLE IF NOT EXISTS decisions (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     scene TEXT NOT NULL, obj INTEGER NOT NULL, idx INTEGER NOT NULL,
@@ -103,6 +105,11 @@ class GraspReview:
     parts: dict[str, float] | None = None
 
 
+def doubt_rows(doubts: Sequence[Doubt]) -> list[tuple[float, str, str]]:
+    """Doubts as the store keeps them: ``(doubt, parts JSON, reasons JSON)`` per grasp."""
+    return [(float(d.doubt), json.dumps(d.parts, sort_keys=True), json.dumps(list(d.reasons))) for d in doubts]
+
+
 def default_store_path(dataset: str | os.PathLike) -> Path:
     """The store beside the lifted dataset: ``DATASET/review.sqlite``."""
     return Path(dataset) / STORE_NAME
@@ -134,6 +141,8 @@ class ReviewStore:
             self._uri = f"file:lgrasp6d-review-{os.getpid()}-{next(_memory_ids)}?mode=memory&cache=shared"
         elif not create and not self.path.is_file():
             raise ReviewError(f"no review store at {self.path} (run `lgrasp6d lift` first, or pass --store)")
+        elif create:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
         con = self._con()
         self._keeper = con if self._uri else None  # an in-memory database lives while one connection to it is open
@@ -184,24 +193,73 @@ class ReviewStore:
     def put_lifted(self, scene: str, obj: int, poses: np.ndarray, widths: np.ndarray, reasons: Sequence[str | None],
                    doubts: Sequence[Doubt] | None = None) -> None:
         """Record (or re-record, on a re-lift) every lifted grasp of one object and its doubts; decisions are kept."""
-        rows = []
-        for k, (pose, width, reason) in enumerate(zip(np.asarray(poses, np.float64), widths, reasons)):
-            auto = AUTO_OK if reason is None else AUTO_REJECTED
-            rows.append((scene, int(obj), k, auto, reason, np.ascontiguousarray(pose).tobytes(), float(width)))
+        self.put_objects(scene, [(obj, poses, widths, reasons, None if doubts is None else doubt_rows(doubts))])
+
+    def put_objects(self, scene: str, objects: Sequence[tuple[int, np.ndarray, np.ndarray, Sequence[str | None],
+                                                            Sequence[tuple[float, str, str]] | None]]) -> None:
+        """:meth:`put_lifted` for several objects of one scene in one transaction; each object's doubts come as
+        :func:`doubt_rows` made them (a worker process serialises them, the writer only stores)."""
         con = self._con()
         with con:
             con.execute("BEGIN IMMEDIATE")
-            con.execute("DELETE FROM grasps WHERE scene = ? AND obj = ? AND idx >= ?", (scene, int(obj), len(rows)))
-            con.executemany(
-                "INSERT INTO grasps VALUES (?, ?, ?, ?, ?, ?, ?) ON CONFLICT (scene, obj, idx) DO UPDATE SET "
-                "auto = excluded.auto, reason = excluded.reason, pose = excluded.pose, width = excluded.width",
-                rows,
-            )
-            con.execute("DELETE FROM doubts WHERE scene = ? AND obj = ?", (scene, int(obj)))
-            if doubts is not None:
-                con.executemany("INSERT INTO doubts VALUES (?, ?, ?, ?, ?, ?)", [
-                    (scene, int(obj), k, float(d.doubt), json.dumps(d.parts, sort_keys=True), json.dumps(list(d.reasons)))
-                    for k, d in enumerate(doubts)])
+            totals = self._totals(con)
+            for obj, poses, widths, reasons, doubts in objects:
+                obj = int(obj)
+                rows = [(scene, obj, k, AUTO_OK if reason is None else AUTO_REJECTED, reason, pose.tobytes(), float(width))
+                        for k, (pose, width, reason) in enumerate(zip(np.ascontiguousarray(poses, np.float64), widths, reasons))]
+                self._count_object(con, totals, scene, obj, -1)
+                con.execute("DELETE FROM grasps WHERE scene = ? AND obj = ? AND idx >= ?", (scene, obj, len(rows)))
+                con.executemany(
+                    "INSERT INTO grasps VALUES (?, ?, ?, ?, ?, ?, ?) ON CONFLICT (scene, obj, idx) DO UPDATE SET "
+                    "auto = excluded.auto, reason = excluded.reason, pose = excluded.pose, width = excluded.width",
+                    rows,
+                )
+                con.execute("DELETE FROM doubts WHERE scene = ? AND obj = ?", (scene, obj))
+                if doubts is not None:
+                    con.executemany("INSERT INTO doubts VALUES (?, ?, ?, ?, ?, ?)",
+                                    [(scene, obj, k, *d) for k, d in enumerate(doubts)])
+                self._count_object(con, totals, scene, obj, +1)
+            con.execute("INSERT INTO meta VALUES ('totals', ?) ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+                        (json.dumps(totals),))
+
+    # Store-wide counts kept up to date by put_lifted, so a store of millions of grasps answers "how many wait,
+    # how many wrong labels are expected" without reading every row: grasps per machine status, and the sum of the
+    # auto_ok grasps' doubts (an unscored one counting UNSCORED_ERRORS). Decisions are few and are read live.
+    _OBJECT_TOTALS = (f"SELECT g.auto, COUNT(*), TOTAL(COALESCE(q.doubt, {UNSCORED_ERRORS})) FROM grasps g LEFT JOIN doubts q "
+                      "ON q.scene = g.scene AND q.obj = g.obj AND q.idx = g.idx")
+
+    def _totals(self, con: sqlite3.Connection) -> dict[str, float]:
+        row = con.execute("SELECT value FROM meta WHERE key = 'totals'").fetchone()
+        if row is not None:
+            return json.loads(row[0])
+        totals = {AUTO_OK: 0, AUTO_REJECTED: 0, "doubt": 0.0}  # a store from before the counts: counted once, kept
+        for auto, n, doubt in con.execute(self._OBJECT_TOTALS + " GROUP BY g.auto"):
+            totals[auto] += n
+            totals["doubt"] += doubt if auto == AUTO_OK else 0.0
+        return totals
+
+    def _count_object(self, con: sqlite3.Connection, totals: dict, scene: str, obj: int, sign: int) -> None:
+        for auto, n, doubt in con.execute(self._OBJECT_TOTALS + " WHERE g.scene = ? AND g.obj = ? GROUP BY g.auto",
+                                          (scene, int(obj))):
+            totals[auto] += sign * n
+            if auto == AUTO_OK:
+                totals["doubt"] += sign * doubt
+
+    def totals(self) -> dict[str, float]:
+        """Grasps per machine status and the auto_ok grasps' summed doubt, the whole store (kept, not counted)."""
+        con = self._con()
+        totals = self._totals(con)
+        if con.execute("SELECT 1 FROM meta WHERE key = 'totals'").fetchone() is None:
+            with con:
+                con.execute("INSERT OR IGNORE INTO meta VALUES ('totals', ?)", (json.dumps(totals),))
+        return totals
+
+    # the live decision of each decided grasp, with its machine status and doubt: what store-wide counts correct for
+    _LIVE = (f"SELECT g.auto, d.status, COALESCE(q.doubt, {UNSCORED_ERRORS}) FROM decisions d "
+             "JOIN grasps g ON g.scene = d.scene AND g.obj = d.obj AND g.idx = d.idx "
+             "LEFT JOIN doubts q ON q.scene = d.scene AND q.obj = d.obj AND q.idx = d.idx "
+             "WHERE d.undone = 0 AND d.id = (SELECT MAX(x.id) FROM decisions x WHERE x.scene = d.scene AND x.obj = d.obj "
+             "AND x.idx = d.idx AND x.undone = 0)")
 
     def set_meta(self, key: str, value: str) -> None:
         """Keep ``value`` under ``key`` in the store's own table (an import's record of what it has done)."""
@@ -222,6 +280,9 @@ class ReviewStore:
             SELECT id FROM decisions WHERE scene = g.scene AND obj = g.obj AND idx = g.idx AND undone = 0
             ORDER BY id DESC LIMIT 1)
     """
+
+    _FROM = "FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene AND q.obj = g.obj AND q.idx = g.idx"
+    assert _FROM in _SELECT
 
     @staticmethod
     def _row(r: tuple) -> GraspReview:
@@ -254,22 +315,69 @@ class ReviewStore:
 
     _DOUBT_ORDER = f" ORDER BY COALESCE(q.doubt, {UNSCORED_SORT}) DESC, g.scene, g.obj, g.idx"
     _INDEX_ORDER = " ORDER BY g.scene, g.obj, g.idx"
+    # scene by scene within bands of doubt: every scene's grasps of the top band, then of the next band, ...; within a
+    # scene most doubtful first. Near the doubt order's yield, with a scene switch per scene and band instead of per grasp.
+    _BAND = ("CASE WHEN q.doubt IS NULL THEN -1 " + " ".join(f"WHEN q.doubt >= {lo} THEN {len(DOUBT_BANDS) - k}"
+                                                            for k, lo in enumerate(DOUBT_BANDS)) + " ELSE 0 END")
+    _SCENE_ORDER = f" ORDER BY {_BAND} DESC, g.scene, COALESCE(q.doubt, {UNSCORED_SORT}) DESC, g.obj, g.idx"
+    ORDERS = ("doubt", "scene", "index")
 
     def waiting(self, scene: str | None = None, obj: int | None = None, limit: int | None = None, *,
                 by: str = "doubt") -> list[GraspReview]:
         """The grasps nobody decided that the filters passed, most doubtful first (no score: last), ties by
         scene, object, index; at most ``limit`` of them, so a queue over millions of grasps reads only its head.
 
-        ``by="index"``: in scene, object, index order instead (the order before doubts, for comparisons).
+        ``by="scene"``: scene by scene within bands of doubt (:data:`DOUBT_BANDS`: every scene's grasps of doubt
+        0.9 and more, scene after scene, then those of 0.5 to 0.9, ...), each scene's most doubtful first: a reviewer
+        switches scenes once per scene and band instead of at nearly every grasp. ``by="index"``: in scene, object, index
+        order (the order before doubts, for comparisons).
         """
-        if by not in ("doubt", "index"):
-            raise ReviewError(f"a queue is ordered by 'doubt' or 'index', not {by!r}")
+        if by not in self.ORDERS:
+            raise ReviewError(f"a queue is ordered by {', '.join(map(repr, self.ORDERS))}, not {by!r}")
+        if by == "doubt" and scene is None and obj is None and limit is not None:
+            return self._waiting_head(int(limit))
+        if by == "scene" and scene is None and obj is None and limit is not None:
+            return self._waiting_by_scene(int(limit))
         where, args = self._where(scene, obj, list(self._UNDECIDED))
-        sql = self._SELECT + where + (self._DOUBT_ORDER if by == "doubt" else self._INDEX_ORDER)
+        order = {"doubt": self._DOUBT_ORDER, "scene": self._SCENE_ORDER, "index": self._INDEX_ORDER}[by]
+        sql = self._SELECT + where + order
         if limit is not None:
             sql += " LIMIT ?"
             args.append(int(limit))
         return [self._row(r) for r in self._con().execute(sql, args)]
+
+    def _waiting_head(self, limit: int, offset: int = 0) -> list[GraspReview]:
+        """The first ``limit`` waiting grasps in doubt order, read along the doubt index (a store of millions reads
+        only its head); the unscored ones follow the scored, in scene, object, index order, as in :meth:`waiting`."""
+        sql = (self._SELECT.replace(self._FROM, "FROM doubts q INDEXED BY doubts_order JOIN grasps g ON g.scene = q.scene AND g.obj = q.obj "
+                                    "AND g.idx = q.idx")
+               + " WHERE " + " AND ".join(self._UNDECIDED) + " ORDER BY q.doubt DESC, q.scene, q.obj, q.idx LIMIT ? OFFSET ?")
+        rows = [self._row(r) for r in self._con().execute(sql, (limit, offset))]
+        if len(rows) < limit:
+            scored = offset + len(rows) if rows else self._con().execute(
+                "SELECT COUNT(*) FROM doubts q JOIN grasps g ON g.scene = q.scene AND g.obj = q.obj AND g.idx = q.idx WHERE "
+                + " AND ".join(self._UNDECIDED)).fetchone()[0]
+            tail = self._SELECT + " WHERE q.doubt IS NULL AND " + " AND ".join(self._UNDECIDED) + self._INDEX_ORDER + " LIMIT ? OFFSET ?"
+            rows += [self._row(r) for r in self._con().execute(tail, (limit - len(rows), max(0, offset - scored)))]
+        return rows
+
+    def _waiting_by_scene(self, limit: int) -> list[GraspReview]:
+        """The first ``limit`` waiting grasps in the scene-by-scene order, band by band along the (scene, doubt) index."""
+        out: list[GraspReview] = []
+        bounds = (2.0, *DOUBT_BANDS, 0.0)
+        for hi, lo in zip(bounds, bounds[1:]):
+            if len(out) >= limit:
+                return out
+            where = f"q.doubt >= {lo} AND q.doubt < {hi}" if lo > 0 else f"q.doubt < {hi}"
+            sql = (self._SELECT.replace(self._FROM, "FROM doubts q INDEXED BY doubts_scene JOIN grasps g ON g.scene = q.scene "
+                                        "AND g.obj = q.obj AND g.idx = q.idx")
+                   + " WHERE " + " AND ".join([where, *self._UNDECIDED])
+                   + " ORDER BY q.scene, q.doubt DESC, q.obj, q.idx LIMIT ?")
+            out += [self._row(r) for r in self._con().execute(sql, (limit - len(out),))]
+        if len(out) < limit:
+            tail = self._SELECT + " WHERE q.doubt IS NULL AND " + " AND ".join(self._UNDECIDED) + self._INDEX_ORDER + " LIMIT ?"
+            out += [self._row(r) for r in self._con().execute(tail, (limit - len(out),))]
+        return out
 
     def with_status(self, status: str, scene: str | None = None) -> list[GraspReview]:
         """The grasps whose current status is ``status`` (a decision's, else the machine's), in the queue's doubt order."""
@@ -278,6 +386,13 @@ class ReviewStore:
 
     def expected_errors(self, scene: str | None = None, obj: int | None = None) -> tuple[int, float]:
         """How many grasps wait (see :meth:`waiting`) and the sum of their doubts (an unscored one counts 0.5)."""
+        if scene is None and obj is None:  # the kept totals less the decided auto_ok grasps
+            totals = self.totals()
+            n, total = int(totals[AUTO_OK]), float(totals["doubt"])
+            for auto, _, doubt in self._con().execute(self._LIVE):
+                if auto == AUTO_OK:
+                    n, total = n - 1, total - doubt
+            return n, max(total, 0.0)
         where, args = self._where(scene, obj, list(self._UNDECIDED))
         sql = f"SELECT COUNT(*), TOTAL(COALESCE(q.doubt, {UNSCORED_ERRORS})) FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene " \
               "AND q.obj = g.obj AND q.idx = g.idx" + where
@@ -302,6 +417,15 @@ class ReviewStore:
     def progress(self, scene: str | None = None) -> dict[str, int]:
         """Counts by current status (and ``total``, ``reviewed``) for one scene or the whole store."""
         counts = {AUTO_OK: 0, AUTO_REJECTED: 0, ACCEPTED: 0, REJECTED: 0}
+        if scene is None:  # the kept machine counts, corrected by the live decisions
+            totals = self.totals()
+            counts[AUTO_OK], counts[AUTO_REJECTED] = int(totals[AUTO_OK]), int(totals[AUTO_REJECTED])
+            for auto, status, _ in self._con().execute(self._LIVE):
+                counts[auto] -= 1
+                counts[status] += 1
+            counts["total"] = sum(counts.values())
+            counts["reviewed"] = counts[ACCEPTED] + counts[REJECTED]
+            return counts
         sql = """
             SELECT COALESCE((SELECT status FROM decisions WHERE scene = g.scene AND obj = g.obj AND idx = g.idx
                              AND undone = 0 ORDER BY id DESC LIMIT 1), g.auto), COUNT(*)
@@ -322,11 +446,13 @@ class ReviewStore:
         reviewer: str,
         *,
         expected: dict[int, int | None] | None = None,
+        at: float | None = None,
     ) -> list[int]:
         """Record ``status`` for grasps ``indices`` of one object, committed at once; the new decision ids.
 
         ``expected`` maps index -> the decision id the reviewer saw (None: none); any grasp decided by
-        someone else since raises :class:`ReviewConflict` and nothing of this call is recorded.
+        someone else since raises :class:`ReviewConflict` and nothing of this call is recorded. ``at``: when it was
+        decided (default now; an import restoring an export's decisions keeps their times).
         """
         if status not in DECISIONS:
             raise ReviewError(f"a decision is 'accepted' or 'rejected', not {status!r}")
@@ -347,7 +473,7 @@ class ReviewStore:
                     )
                 cur = con.execute(
                     "INSERT INTO decisions (scene, obj, idx, status, reviewer, at) VALUES (?, ?, ?, ?, ?, ?)",
-                    (scene, int(obj), i, status, reviewer, time.time()),
+                    (scene, int(obj), i, status, reviewer, time.time() if at is None else float(at)),
                 )
                 ids.append(cur.lastrowid)
         return ids

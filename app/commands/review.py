@@ -44,12 +44,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--queue", action="store_true",
                         help="print the grasps waiting for review, most doubtful first (of --scene / --object when given)")
     parser.add_argument("--limit", type=int, help="with --queue: only the first K entries")
+    parser.add_argument("--by", choices=("doubt", "scene"), default="doubt",
+                        help="with --queue: most doubtful first (default), or scene by scene within bands of doubt "
+                             "(fewer scene switches)")
 
 
 def _print_queue(store: ReviewStore, args: argparse.Namespace) -> int:
     if args.limit is not None and args.limit < 1:
         raise ReviewError(f"--limit must be at least 1, got {args.limit}")
-    queue = review_queue(store, args.scene, args.object, args.limit)
+    queue = review_queue(store, args.scene, args.object, args.limit, by=args.by)
     if args.json:
         print(json.dumps([e.to_json() for e in queue]))
         return 0

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from annotate.review.ga6d_import import review_store_for
 from annotate.review.review_store import ReviewStore, open_store
 from app.api.server import BackgroundServer, is_loopback, read_token
 from app.api.service import ServiceState
@@ -131,6 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; a busy port moves to the next free one)")
     p.add_argument("--store", help="review store for the Annotate mode (default DATASET/review.sqlite when it exists)")
+    p.add_argument("--review", action="store_true",
+                   help="Annotate mode on a Grasp-Anything-6D folder's own grasps: on first use their review store is made "
+                        "(DATASET/review.sqlite or --store) with cloud-only doubts; `lgrasp6d review --init` adds the model's opinion")
     p.add_argument("--label", "--labels", dest="labels", nargs="?", const=SAME_FOLDER, metavar="DIR",
                    help="Label mode: select objects' points, name them, save pc_mask/ + grasp_prompt/ + labels.json in DIR "
                         "(--label alone: in DATASET itself, when it is a Grasp-Anything-6D folder)")
@@ -159,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lgrasp6d-viewer: error: port {args.port} is not in 0..65535", file=sys.stderr)
         return 2
     try:
-        store = open_store(args.data, args.store)
+        store = review_store_for(args.data, args.store) if args.review else open_store(args.data, args.store)
         robot = load_robot(args.robot_urdf, args.tool_frame, args.tool_offset)
         T_base_camera = load_base_pose(args.base_pose) if args.base_pose else None
         labels = labels_root(args.labels, source)

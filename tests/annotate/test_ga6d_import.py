@@ -74,8 +74,11 @@ def test_the_real_fixtures_report_their_unmatched_grasp_files(samples_root, tmp_
     store = tmp_path / "r.sqlite"
     assert main(["review", "--init", str(samples_root), "--store", str(store), "--no-model", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["problems"] and all("cloud" in p["reason"] or "mask" in p["reason"] or p["reason"] for p in out["problems"])
-    assert out["scenes"] >= 1
+    ds = Dataset(samples_root)
+    unmatched = [ds.label("grasp", n) for s in ds.scene_ids() if ds.files(s).pc is None for n in ds.files(s).grasps.values()]
+    reported = {p["file"] for p in out["problems"] if "no cloud" in p["reason"]}
+    assert unmatched and set(unmatched) <= reported, "every grasp file without its cloud is named"
+    assert out["scenes"] == sum(1 for s in ds.scene_ids() if ds.files(s).grasps), "and the import went through them all"
 
 
 def test_planted_errors_come_early_in_the_queue(ga6d_root, tmp_path):
@@ -89,3 +92,33 @@ def test_planted_errors_come_early_in_the_queue(ga6d_root, tmp_path):
     head = queue[: len(queue) // 4]
     found = sum((g.scene, g.obj, g.idx) in wrong for g in head) / len(wrong)
     assert found >= 0.5, f"only {found:.2f} of the planted errors in the first quarter of the queue"
+
+
+def test_import_decide_export_import_keeps_every_decision(ga6d_root, tmp_path):
+    from annotate.review.export import export_reviewed
+
+    store = ReviewStore(tmp_path / "a.sqlite", create=True)
+    import_dataset(ga6d_root, store, with_model=False)
+    head = store.waiting(limit=6)
+    decided = {}
+    for k, g in enumerate(head):
+        status = REJECTED if k % 2 else "accepted"
+        store.decide(g.scene, g.obj, [g.idx], status, f"rev{k % 3}")
+        decided[(g.scene, g.obj, g.idx)] = (status, f"rev{k % 3}", store.grasp(g.scene, g.obj, g.idx).at)
+    out = tmp_path / "export"
+    export_reviewed(store, ga6d_root, out, include_all=True)
+    again = ReviewStore(tmp_path / "b.sqlite", create=True)
+    report = import_dataset(out, again, with_model=False)
+    assert report.restored == len(decided)
+    assert again.progress() == store.progress(), "the same grasps, the same statuses"
+    for (scene, obj, idx), (status, reviewer, at) in decided.items():
+        g = again.grasp(scene, obj, idx)
+        assert (g.status, g.reviewer, g.at) == (status, reviewer, at)
+        np.testing.assert_array_equal(g.pose, store.grasp(scene, obj, idx).pose)
+    assert import_dataset(out, again, with_model=False).restored == 0, "a re-run adds no decision twice"
+    # the default export holds the accepted grasps only: their decisions come back on the rows they were written to
+    accepted_only = tmp_path / "accepted"
+    export_reviewed(store, ga6d_root, accepted_only)
+    third = ReviewStore(tmp_path / "c.sqlite", create=True)
+    import_dataset(accepted_only, third, with_model=False)
+    assert third.progress()["accepted"] == sum(s == "accepted" for s, *_ in decided.values()) == third.progress()["total"]

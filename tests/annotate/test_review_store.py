@@ -104,3 +104,47 @@ def test_killed_process_loses_no_committed_decision(store, tmp_path):
     assert all(h["reviewer"] == "ann" for h in history)
     last = history[-1]
     assert after.grasp("scene-a", 0, last["idx"]).status == last["status"]
+
+
+def _mixed_store(tmp_path):
+    """Three scenes: scored and unscored objects, tied doubts, machine rejections, live and undone decisions."""
+    from annotate.doubt.doubt import Doubt
+
+    store = ReviewStore(tmp_path / "mixed.sqlite", create=True)
+    rng = np.random.default_rng(4)
+    for s in range(3):
+        for obj in range(3):
+            m = 6 + s + obj
+            reasons = [None if rng.random() > 0.2 else "collision" for _ in range(m)]
+            doubts = None if (s, obj) == (1, 2) else [Doubt(float(round(rng.random(), 1)), {}, []) for _ in range(m)]
+            store.put_lifted(f"s{s}", obj, np.tile(np.eye(4), (m, 1, 1)), np.full(m, 0.05), reasons, doubts)
+    store.put_lifted("s0", 1, np.tile(np.eye(4), (4, 1, 1)), np.full(4, 0.05), [None] * 4,
+                     [Doubt(0.9, {}, [])] * 4)  # a re-import: fewer grasps, new doubts
+    head = store.waiting(limit=5)
+    store.decide(head[0].scene, head[0].obj, [head[0].idx], "rejected", "ana")
+    store.decide(head[1].scene, head[1].obj, [head[1].idx], "accepted", "ben")
+    store.decide(head[2].scene, head[2].obj, [head[2].idx], "accepted", "ana")
+    store.undo("ana")
+    return store
+
+
+def test_the_store_wide_queue_and_counts_equal_the_row_by_row_answers(tmp_path):
+    """A store of millions reads its queue's head along the doubt index and keeps its counts; the answers are the
+    ones every row would give."""
+    store = _mixed_store(tmp_path)
+    for by in ("doubt", "scene"):
+        full = [(g.scene, g.obj, g.idx) for g in store.waiting(by=by)]
+        for limit in (1, 7, 30, len(full), len(full) + 5):
+            assert [(g.scene, g.obj, g.idx) for g in store.waiting(limit=limit, by=by)] == full[:limit], (by, limit)
+    assert any(g.doubt is None for g in store.waiting()), "unscored grasps wait, last"
+    per_scene = [store.progress(s) for s in store.scenes()]
+    overall = store.progress()
+    assert overall == {k: sum(p[k] for p in per_scene) for k in overall}
+    n, total = store.expected_errors()
+    rows = store.waiting()
+    assert n == len(rows) and total == pytest.approx(sum(0.5 if g.doubt is None else g.doubt for g in rows))
+    # a store from before the kept counts counts once and keeps them
+    con = store._con()
+    with con:
+        con.execute("DELETE FROM meta WHERE key = 'totals'")
+    assert ReviewStore(tmp_path / "mixed.sqlite").progress() == overall

@@ -4,8 +4,9 @@ Shown when the dataset has a review store (``DATASET/review.sqlite`` from ``lgra
 ``--store``). In the default order, **doubt, all scenes**, the panel steps through the review
 queue of :mod:`annotate.review.review_queue` (the grasps the filters passed, most doubtful first, across
 scenes; ``lgrasp6d review --queue`` prints the same one), says why each is doubtful, and frames
-the camera on it in a close-up; "doubt, this scene" keeps to the open scene, and "object, by
-index" is the object-by-object order of before. Keys (viser commands): A accept, R reject,
+the camera on it in a close-up; "doubt, scene by scene" goes scene after scene through bands of doubt
+(every scene's grasps of doubt 0.9 and more, then 0.5 to 0.9, ...: one scene load per scene and band); "doubt, this
+scene" keeps to the open scene, and "object, by index" is the object-by-object order of before. Keys (viser commands): A accept, R reject,
 N / → next, P / ← previous, U undo. Once an object's doubtful part is decided, "accept the rest of
 this object" takes its waiting grasps when the errors expected among them are below 1 %.
 Grasps are drawn in their status colours; bulk "accept all auto-ok" / "reject all
@@ -37,7 +38,9 @@ STATUS_COLOURS = {
 SELECTED = (255, 255, 255)
 FILTERS = ("all", AUTO_OK, AUTO_REJECTED, ACCEPTED, REJECTED)
 ALL_SCENES, THIS_SCENE, BY_INDEX = "doubt, all scenes", "doubt, this scene", "object, by index"
-ORDERS = (ALL_SCENES, THIS_SCENE, BY_INDEX)
+SCENE_BY_SCENE = "doubt, scene by scene"  # scene after scene within bands of doubt (ReviewStore.waiting by="scene")
+ORDERS = (ALL_SCENES, SCENE_BY_SCENE, THIS_SCENE, BY_INDEX)
+ACROSS_SCENES = (ALL_SCENES, SCENE_BY_SCENE)
 NODE = "/world/annotate/grasps"
 CLOSE_UP = (0.30, 0.15)  # m: the camera beside the gripper's plane and back along its approach
 QUEUE_WINDOW = 2000  # waiting grasps a doubt order reads at a time (the store may hold millions)
@@ -115,7 +118,7 @@ class AnnotatePanel:
         self.object.value = self.object.options[0]
         if self._following:
             return
-        if self.order.value == ALL_SCENES and self.rows:
+        if self.order.value in ACROSS_SCENES and self.rows:
             here = [k for k, g in enumerate(self.rows) if g.scene == scene.id and g.status == AUTO_OK]
             if here and (self.current is None or self.current.scene != scene.id):
                 self.cursor = here[0]  # the queue stays; jump to the open scene's most doubtful waiting grasp
@@ -136,7 +139,7 @@ class AnnotatePanel:
             return []
         scope = self.scene_id if mode == THIS_SCENE else None
         if self.filter.value in ("all", AUTO_OK):  # the head of the queue; decisions made here stay in it (previous, undo)
-            return self.store.waiting(scope, limit=QUEUE_WINDOW)
+            return self.store.waiting(scope, limit=QUEUE_WINDOW, by="scene" if mode == SCENE_BY_SCENE else "doubt")
         return self.store.with_status(self.filter.value, scope)
 
     def reload(self, keep: tuple[str, int, int] | None = None) -> None:
@@ -353,7 +356,7 @@ class AnnotatePanel:
     def undo(self) -> None:
         """Take back this reviewer's last decision (in this scene, unless the order spans all scenes) and select it."""
         try:
-            g = self.store.undo(self.reviewer.value, None if self.order.value == ALL_SCENES else self.scene_id)
+            g = self.store.undo(self.reviewer.value, None if self.order.value in ACROSS_SCENES else self.scene_id)
         except ReviewError as exc:
             self.info.content = f"**{exc}**"
             return

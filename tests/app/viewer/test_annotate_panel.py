@@ -13,7 +13,7 @@ from annotate.review.review_store import ReviewStore
 from app.cli import main
 from app.clouds.scene_sources import open_source
 from app.viewer.session import CAMERA_TO_WORLD
-from app.viewer.panels.annotate_panel import ALL_SCENES, BY_INDEX, THIS_SCENE
+from app.viewer.panels.annotate_panel import ALL_SCENES, BY_INDEX, SCENE_BY_SCENE, THIS_SCENE
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 
@@ -149,3 +149,41 @@ def test_the_panel_says_when_the_queue_is_done(server, lifted, tmp_path):
         assert panel.decide_selected("accepted")
     assert "Queue done" in panel.info.content and "0 waiting" in panel.progress_md.content
     assert ReviewStore(copy).progress(s.session.scene.id)["auto_ok"] == 0
+
+
+@pytest.fixture(scope="module")
+def ga6d_folder(tmp_path_factory):
+    """A Grasp-Anything-6D folder with its own 6-D grasps and no 2D source (2 ga6d-style scenes)."""
+    out = tmp_path_factory.mktemp("ga6d-review") / "set"
+    assert main(["synth", "--style", "ga6d", "--out", str(out), "--scenes", "2", "--seed", "12", "--quiet"]) == 0
+    return out
+
+
+def test_a_ga6d_folder_gets_the_annotate_panel_and_the_api_serves_its_queue(server, ga6d_folder):
+    """``lgrasp6d-viewer DATASET --review``: the store is made on first use; the panel and the API read the same queue."""
+    from fastapi.testclient import TestClient
+
+    from annotate.review.ga6d_import import review_store_for
+    from app.api.service import create_app
+    from app.api.state import ServiceState
+
+    assert not (ga6d_folder / "review.sqlite").exists()
+    store = review_store_for(ga6d_folder)
+    assert (ga6d_folder / "review.sqlite").is_file() and store.progress()["total"] > 0
+    again = review_store_for(ga6d_folder)  # a second start opens the store made by the first
+    assert again.progress() == store.progress()
+    s = ViewerTab(ViewerSession(server, open_source(ga6d_folder), None), review_store=store)
+    s.annotate.reviewer.value = "ina"
+    s.annotate.order.value = ALL_SCENES
+    first = s.annotate.rows[s.annotate.cursor]
+    assert first.doubt is not None and first.doubt == max(g.doubt for g in store.waiting())
+    assert s.annotate.decide_selected("rejected")
+    assert store.grasp(first.scene, first.obj, first.idx).status == "rejected"
+    s.annotate.order.value = SCENE_BY_SCENE
+    assert [(g.scene, g.obj, g.idx) for g in s.annotate.rows] == [(g.scene, g.obj, g.idx) for g in store.waiting(by="scene")]
+    client = TestClient(create_app(ServiceState(open_source(ga6d_folder), None, "no model", store)))
+    queue = client.get("/review/queue", params={"limit": 5}).json()
+    assert queue["waiting"] == store.progress()["auto_ok"] and len(queue["queue"]) == 5
+    top = queue["queue"][0]
+    assert (top["scene"], top["object"], top["grasp"]) != (first.scene, first.obj, first.idx), "the decided grasp left the queue"
+    assert top["doubt"] == round(store.waiting(limit=1)[0].doubt, 6)
