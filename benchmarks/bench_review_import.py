@@ -5,7 +5,7 @@ Run: ``python -m benchmarks.bench_review_import [--seed 105] [--scenes 600] [--r
 
 1. ``synth --style ga6d`` makes the measured set (seed ``--seed``); ``plant-noise`` plants 6-D label errors
    in a copy (``--rate``, ``--noise-seed``), the truth kept;
-2. ``review --init --no-model`` imports it (cloud-only doubts), with 1 and with 2 worker processes:
+2. ``review --init`` imports it (cloud-only doubts), with 1 and with 2 worker processes:
    scenes per second, each in a fresh store (the store written by the driver alone, in order);
 3. the Annotate panel, in-process, decides the head of the doubt queue and of the scene-by-scene queue in a
    scratch copy of the store: the machine time per decision and the scene switches;

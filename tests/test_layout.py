@@ -135,7 +135,7 @@ def test_modules_stay_small():
     "needs at least one negative prompt",  # the negative-mode rule (model.sampling.plan.resolve_negatives)
     "acts on the anchor; this checkpoint",  # a form that needs the anchor (model.sampling.plan.resolve_form)
     "def needed_widths",  # the labels' width rule (model.geometry.gripper)
-    "COALESCE(q.doubt",  # the queue's order and the unscored rule (annotate.review.review_store)
+    "COALESCE(q.doubt",  # the queue's order and the unscored rule (annotate.review.statuses)
     "the loss is not finite",  # the training-run skeleton (model.training.run_loop.run_steps)
     "cache.get(sid, cloud)",  # the cache-or-encode loop (model.training.token_cache.encode_scenes)
 ])

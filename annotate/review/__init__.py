@@ -1,4 +1,5 @@
-"""Reviewing labels: the review store, the doubt-ordered queue, its measurement and the export.
+"""Reviewing labels: the review store, the doubt-ordered queue, its measurement, the export, a Grasp-Anything-6D
+dataset's own grasps imported for review, and planted 6-D errors to measure a queue with.
 
 Public names are re-exported lazily (``from annotate.review import X`` imports X's module on first use),
 so importing one module of the package does not import the others."""
@@ -10,4 +11,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "review_queue": ('QueueEntry', 'review_queue', 'ErrorsLeft', 'store_errors_left',),
     "queue_measure": ('KindCounts', 'found_in_prefix', 'measure_orders', 'ExportSimulation', 'simulate_review',),
     "export": ('ExportReport', 'export_reviewed',),
+    "ga6d_import": ('ImportReport', 'import_dataset', 'review_store_for',),
+    "plant_noise": ('PlantedGrasp', 'PlantReport', 'plant_dataset', 'plant_scene', 'read_truth',),
 })

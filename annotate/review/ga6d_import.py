@@ -4,8 +4,10 @@ A user who has Grasp-Anything-6D itself has 6-D grasps, clouds, masks and prompt
 and no dense depth: every grasp file becomes one object's rows in the review store (machine status
 ``auto_ok``: no filter ran; the dataset's labels are what is reviewed), each with its doubt from the
 cloud alone (:func:`annotate.doubt.doubt_features.grasp_features` over the cloud's points, the
-object's mask and normals; no rectangles, so ``duplicate_2d`` is missing) plus the detector's
-opinion when one is loaded (:class:`annotate.doubt.model_opinion.ModelOpinion`).
+object's mask and normals; no rectangles, so ``duplicate_2d`` is missing), and, when asked, the
+detector's opinion (:class:`annotate.doubt.model_opinion.ModelOpinion`): fitted on planted 6-D errors
+(``benchmarks/bench_review_import.py``), its two parts took weights of -0.06 and -0.04 beside the
+cloud's, so the shipped cloud model leaves them out and asking for them only keeps the parts.
 
 Real datasets hold truncated and empty files, and grasp files whose cloud is missing: each such file
 is reported and the import goes on. A grasp file whose object has no mask is imported unscored
@@ -227,7 +229,7 @@ def load_cloud_model() -> DoubtModel:
     return load(CLOUD_WEIGHTS if CLOUD_WEIGHTS.is_file() else WEIGHTS_FILE)
 
 
-def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path | None = None, with_model: bool = True,
+def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path | None = None, with_model: bool = False,
                    checkpoint: str | None = None, workers: int = 1, weights: str | None = None,
                    progress: Callable[[int], None] | None = None) -> ImportReport:
     """Import every scene's grasp files of ``root`` into ``store`` (see the module docstring); a report of what was done."""

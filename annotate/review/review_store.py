@@ -33,17 +33,13 @@ from pathlib import Path
 import numpy as np
 
 from annotate.doubt.doubt import Doubt
+from annotate.review import queue_head, store_totals
 from model.errors import LGrasp6DError
 
 STORE_NAME = "review.sqlite"
-# A grasp lifted before doubt scores existed (or by a run without them) has no doubt. The queue shows it after every
-# scored grasp, and the estimate of the errors left counts it as an even chance of being wrong; both rules live here,
-# in the SQL below (the queue's only home), and it prints as "doubt": null.
-UNSCORED_SORT = -1.0  # sort key: below every doubt in 0..1
-UNSCORED_ERRORS = 0.5  # expected wrong labels per unscored grasp
-DOUBT_BANDS = (0.9, 0.5, 0.2, 0.05)  # the scene-by-scene order's bands of doubt, from the top (lower edges)
-AUTO_OK, AUTO_REJECTED, ACCEPTED, REJECTED = "auto_ok", "auto_rejected", "accepted", "rejected"
-DECISIONS = (ACCEPTED, REJECTED)
+from annotate.review.statuses import (ACCEPTED, AUTO_OK, AUTO_REJECTED, DECISIONS, DOUBT_BANDS, EXPECTED_WRONG,  # noqa: F401
+                                      REJECTED, SORT_KEY, UNSCORED_ERRORS, UNSCORED_SORT)
+
 SCHEMA_VERSION = 2
 READABLE_SCHEMAS = (1, 2)  # 1: before doubts; upgraded in place by adding the table
 
@@ -202,12 +198,12 @@ class ReviewStore:
         con = self._con()
         with con:
             con.execute("BEGIN IMMEDIATE")
-            totals = self._totals(con)
+            totals = store_totals.read(con)
             for obj, poses, widths, reasons, doubts in objects:
                 obj = int(obj)
                 rows = [(scene, obj, k, AUTO_OK if reason is None else AUTO_REJECTED, reason, pose.tobytes(), float(width))
                         for k, (pose, width, reason) in enumerate(zip(np.ascontiguousarray(poses, np.float64), widths, reasons))]
-                self._count_object(con, totals, scene, obj, -1)
+                store_totals.count_object(con, totals, scene, obj, -1)
                 con.execute("DELETE FROM grasps WHERE scene = ? AND obj = ? AND idx >= ?", (scene, obj, len(rows)))
                 con.executemany(
                     "INSERT INTO grasps VALUES (?, ?, ?, ?, ?, ?, ?) ON CONFLICT (scene, obj, idx) DO UPDATE SET "
@@ -218,48 +214,13 @@ class ReviewStore:
                 if doubts is not None:
                     con.executemany("INSERT INTO doubts VALUES (?, ?, ?, ?, ?, ?)",
                                     [(scene, obj, k, *d) for k, d in enumerate(doubts)])
-                self._count_object(con, totals, scene, obj, +1)
-            con.execute("INSERT INTO meta VALUES ('totals', ?) ON CONFLICT (key) DO UPDATE SET value = excluded.value",
-                        (json.dumps(totals),))
-
-    # Store-wide counts kept up to date by put_lifted, so a store of millions of grasps answers "how many wait,
-    # how many wrong labels are expected" without reading every row: grasps per machine status, and the sum of the
-    # auto_ok grasps' doubts (an unscored one counting UNSCORED_ERRORS). Decisions are few and are read live.
-    _OBJECT_TOTALS = (f"SELECT g.auto, COUNT(*), TOTAL(COALESCE(q.doubt, {UNSCORED_ERRORS})) FROM grasps g LEFT JOIN doubts q "
-                      "ON q.scene = g.scene AND q.obj = g.obj AND q.idx = g.idx")
-
-    def _totals(self, con: sqlite3.Connection) -> dict[str, float]:
-        row = con.execute("SELECT value FROM meta WHERE key = 'totals'").fetchone()
-        if row is not None:
-            return json.loads(row[0])
-        totals = {AUTO_OK: 0, AUTO_REJECTED: 0, "doubt": 0.0}  # a store from before the counts: counted once, kept
-        for auto, n, doubt in con.execute(self._OBJECT_TOTALS + " GROUP BY g.auto"):
-            totals[auto] += n
-            totals["doubt"] += doubt if auto == AUTO_OK else 0.0
-        return totals
-
-    def _count_object(self, con: sqlite3.Connection, totals: dict, scene: str, obj: int, sign: int) -> None:
-        for auto, n, doubt in con.execute(self._OBJECT_TOTALS + " WHERE g.scene = ? AND g.obj = ? GROUP BY g.auto",
-                                          (scene, int(obj))):
-            totals[auto] += sign * n
-            if auto == AUTO_OK:
-                totals["doubt"] += sign * doubt
+                store_totals.count_object(con, totals, scene, obj, +1)
+            store_totals.keep(con, totals)
 
     def totals(self) -> dict[str, float]:
-        """Grasps per machine status and the auto_ok grasps' summed doubt, the whole store (kept, not counted)."""
-        con = self._con()
-        totals = self._totals(con)
-        if con.execute("SELECT 1 FROM meta WHERE key = 'totals'").fetchone() is None:
-            with con:
-                con.execute("INSERT OR IGNORE INTO meta VALUES ('totals', ?)", (json.dumps(totals),))
-        return totals
-
-    # the live decision of each decided grasp, with its machine status and doubt: what store-wide counts correct for
-    _LIVE = (f"SELECT g.auto, d.status, COALESCE(q.doubt, {UNSCORED_ERRORS}) FROM decisions d "
-             "JOIN grasps g ON g.scene = d.scene AND g.obj = d.obj AND g.idx = d.idx "
-             "LEFT JOIN doubts q ON q.scene = d.scene AND q.obj = d.obj AND q.idx = d.idx "
-             "WHERE d.undone = 0 AND d.id = (SELECT MAX(x.id) FROM decisions x WHERE x.scene = d.scene AND x.obj = d.obj "
-             "AND x.idx = d.idx AND x.undone = 0)")
+        """Grasps per machine status and the auto_ok grasps' summed doubt, the whole store (kept, not counted:
+        :mod:`annotate.review.store_totals`)."""
+        return store_totals.read(self._con())
 
     def set_meta(self, key: str, value: str) -> None:
         """Keep ``value`` under ``key`` in the store's own table (an import's record of what it has done)."""
@@ -283,6 +244,16 @@ class ReviewStore:
 
     _FROM = "FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene AND q.obj = g.obj AND q.idx = g.idx"
     assert _FROM in _SELECT
+
+    # the query parts a companion reader (annotate.review.queue_head) builds on
+    SELECT, FROM = _SELECT, _FROM
+
+    def query(self, sql: str, args: Sequence = ()) -> list[GraspReview]:
+        """Rows of a query built on :attr:`SELECT` as grasps."""
+        return [self._row(r) for r in self._con().execute(sql, args)]
+
+    def count(self, sql: str, args: Sequence = ()) -> int:
+        return int(self._con().execute(sql, args).fetchone()[0])
 
     @staticmethod
     def _row(r: tuple) -> GraspReview:
@@ -313,13 +284,14 @@ class ReviewStore:
     _UNDECIDED = ("g.auto = 'auto_ok'", "NOT EXISTS (SELECT 1 FROM decisions x WHERE x.scene = g.scene AND x.obj = g.obj "
                   "AND x.idx = g.idx AND x.undone = 0)")
 
-    _DOUBT_ORDER = f" ORDER BY COALESCE(q.doubt, {UNSCORED_SORT}) DESC, g.scene, g.obj, g.idx"
+    _DOUBT_ORDER = f" ORDER BY {SORT_KEY} DESC, g.scene, g.obj, g.idx"
     _INDEX_ORDER = " ORDER BY g.scene, g.obj, g.idx"
+    UNDECIDED, INDEX_ORDER = " AND ".join(_UNDECIDED), _INDEX_ORDER
     # scene by scene within bands of doubt: every scene's grasps of the top band, then of the next band, ...; within a
     # scene most doubtful first. Near the doubt order's yield, with a scene switch per scene and band instead of per grasp.
     _BAND = ("CASE WHEN q.doubt IS NULL THEN -1 " + " ".join(f"WHEN q.doubt >= {lo} THEN {len(DOUBT_BANDS) - k}"
                                                             for k, lo in enumerate(DOUBT_BANDS)) + " ELSE 0 END")
-    _SCENE_ORDER = f" ORDER BY {_BAND} DESC, g.scene, COALESCE(q.doubt, {UNSCORED_SORT}) DESC, g.obj, g.idx"
+    _SCENE_ORDER = f" ORDER BY {_BAND} DESC, g.scene, {SORT_KEY} DESC, g.obj, g.idx"
     ORDERS = ("doubt", "scene", "index")
 
     def waiting(self, scene: str | None = None, obj: int | None = None, limit: int | None = None, *,
@@ -334,10 +306,8 @@ class ReviewStore:
         """
         if by not in self.ORDERS:
             raise ReviewError(f"a queue is ordered by {', '.join(map(repr, self.ORDERS))}, not {by!r}")
-        if by == "doubt" and scene is None and obj is None and limit is not None:
-            return self._waiting_head(int(limit))
-        if by == "scene" and scene is None and obj is None and limit is not None:
-            return self._waiting_by_scene(int(limit))
+        if scene is None and obj is None and limit is not None and by != "index":
+            return (queue_head.by_doubt if by == "doubt" else queue_head.by_scene)(self, int(limit))
         where, args = self._where(scene, obj, list(self._UNDECIDED))
         order = {"doubt": self._DOUBT_ORDER, "scene": self._SCENE_ORDER, "index": self._INDEX_ORDER}[by]
         sql = self._SELECT + where + order
@@ -345,39 +315,6 @@ class ReviewStore:
             sql += " LIMIT ?"
             args.append(int(limit))
         return [self._row(r) for r in self._con().execute(sql, args)]
-
-    def _waiting_head(self, limit: int, offset: int = 0) -> list[GraspReview]:
-        """The first ``limit`` waiting grasps in doubt order, read along the doubt index (a store of millions reads
-        only its head); the unscored ones follow the scored, in scene, object, index order, as in :meth:`waiting`."""
-        sql = (self._SELECT.replace(self._FROM, "FROM doubts q INDEXED BY doubts_order JOIN grasps g ON g.scene = q.scene AND g.obj = q.obj "
-                                    "AND g.idx = q.idx")
-               + " WHERE " + " AND ".join(self._UNDECIDED) + " ORDER BY q.doubt DESC, q.scene, q.obj, q.idx LIMIT ? OFFSET ?")
-        rows = [self._row(r) for r in self._con().execute(sql, (limit, offset))]
-        if len(rows) < limit:
-            scored = offset + len(rows) if rows else self._con().execute(
-                "SELECT COUNT(*) FROM doubts q JOIN grasps g ON g.scene = q.scene AND g.obj = q.obj AND g.idx = q.idx WHERE "
-                + " AND ".join(self._UNDECIDED)).fetchone()[0]
-            tail = self._SELECT + " WHERE q.doubt IS NULL AND " + " AND ".join(self._UNDECIDED) + self._INDEX_ORDER + " LIMIT ? OFFSET ?"
-            rows += [self._row(r) for r in self._con().execute(tail, (limit - len(rows), max(0, offset - scored)))]
-        return rows
-
-    def _waiting_by_scene(self, limit: int) -> list[GraspReview]:
-        """The first ``limit`` waiting grasps in the scene-by-scene order, band by band along the (scene, doubt) index."""
-        out: list[GraspReview] = []
-        bounds = (2.0, *DOUBT_BANDS, 0.0)
-        for hi, lo in zip(bounds, bounds[1:]):
-            if len(out) >= limit:
-                return out
-            where = f"q.doubt >= {lo} AND q.doubt < {hi}" if lo > 0 else f"q.doubt < {hi}"
-            sql = (self._SELECT.replace(self._FROM, "FROM doubts q INDEXED BY doubts_scene JOIN grasps g ON g.scene = q.scene "
-                                        "AND g.obj = q.obj AND g.idx = q.idx")
-                   + " WHERE " + " AND ".join([where, *self._UNDECIDED])
-                   + " ORDER BY q.scene, q.doubt DESC, q.obj, q.idx LIMIT ?")
-            out += [self._row(r) for r in self._con().execute(sql, (limit - len(out),))]
-        if len(out) < limit:
-            tail = self._SELECT + " WHERE q.doubt IS NULL AND " + " AND ".join(self._UNDECIDED) + self._INDEX_ORDER + " LIMIT ?"
-            out += [self._row(r) for r in self._con().execute(tail, (limit - len(out),))]
-        return out
 
     def with_status(self, status: str, scene: str | None = None) -> list[GraspReview]:
         """The grasps whose current status is ``status`` (a decision's, else the machine's), in the queue's doubt order."""
@@ -389,12 +326,12 @@ class ReviewStore:
         if scene is None and obj is None:  # the kept totals less the decided auto_ok grasps
             totals = self.totals()
             n, total = int(totals[AUTO_OK]), float(totals["doubt"])
-            for auto, _, doubt in self._con().execute(self._LIVE):
+            for auto, _, doubt in self._con().execute(store_totals.LIVE):
                 if auto == AUTO_OK:
                     n, total = n - 1, total - doubt
             return n, max(total, 0.0)
         where, args = self._where(scene, obj, list(self._UNDECIDED))
-        sql = f"SELECT COUNT(*), TOTAL(COALESCE(q.doubt, {UNSCORED_ERRORS})) FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene " \
+        sql = f"SELECT COUNT(*), TOTAL({EXPECTED_WRONG}) FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene " \
               "AND q.obj = g.obj AND q.idx = g.idx" + where
         n, total = self._con().execute(sql, args).fetchone()
         return int(n), float(total)
@@ -420,7 +357,7 @@ class ReviewStore:
         if scene is None:  # the kept machine counts, corrected by the live decisions
             totals = self.totals()
             counts[AUTO_OK], counts[AUTO_REJECTED] = int(totals[AUTO_OK]), int(totals[AUTO_REJECTED])
-            for auto, status, _ in self._con().execute(self._LIVE):
+            for auto, status, _ in self._con().execute(store_totals.LIVE):
                 counts[auto] -= 1
                 counts[status] += 1
             counts["total"] = sum(counts.values())

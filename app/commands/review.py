@@ -2,8 +2,8 @@
 
 ``--queue`` prints the review queue (:mod:`annotate.review.review_queue`), most doubtful first: the same
 queue the Annotate panel steps through in doubt order. ``--init DATASET`` imports a Grasp-Anything-6D
-dataset's own grasp files into a review store, with cloud-only doubts and the model's opinion
-(:mod:`annotate.review.ga6d_import`; idempotent and resumable, decisions kept on a re-run).
+dataset's own grasp files into a review store, with cloud-only doubts (``--model-opinion`` adds the
+detector's; :mod:`annotate.review.ga6d_import`; idempotent and resumable, decisions kept on a re-run).
 """
 
 from __future__ import annotations
@@ -31,9 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="import the grasp files of a Grasp-Anything-6D dataset into the store (created if missing), "
                              "each grasp with its doubt; a re-run resumes and keeps every decision")
     parser.add_argument("--workers", type=int, default=1, help="with --init: processes computing doubts (default 1)")
-    parser.add_argument("--no-model", action="store_true",
-                        help="with --init: doubts from the cloud alone, without the detector's opinion (fast)")
-    parser.add_argument("--checkpoint", help="with --init: the detector whose opinion counts (default: the shipped one)")
+    parser.add_argument("--model-opinion", action="store_true",
+                        help="with --init: also ask the detector (its evaluator's P(success), its own grasps nearby) and keep "
+                             "those parts; fitted on planted errors they carried no weight, and they cost about 8x the "
+                             "cloud-only doubt, so they are off by default")
+    parser.add_argument("--checkpoint", help="with --model-opinion: the detector asked (default: the shipped one)")
     parser.add_argument("--scene", help="scene id")
     parser.add_argument("--object", type=int, help="object index")
     parser.add_argument("--accept", help="grasp indices to accept, e.g. 0,3,5")
@@ -82,7 +84,7 @@ def _init(args: argparse.Namespace) -> int:
     dataset = Dataset(args.init)
     total = sum(1 for s in dataset.scene_ids() if dataset.files(s).grasps)
     with tqdm(total=total, unit="scene", desc="review --init", disable=args.json) as bar:
-        report = import_dataset(args.init, store, with_model=not args.no_model, checkpoint=args.checkpoint,
+        report = import_dataset(args.init, store, with_model=args.model_opinion, checkpoint=args.checkpoint,
                                 workers=args.workers, progress=bar.update)
     if args.json:
         print(json.dumps({"store": str(path), **report.to_json()}))

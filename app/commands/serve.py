@@ -6,6 +6,7 @@ import argparse
 
 import uvicorn
 
+from annotate.review.ga6d_import import review_store_for
 from annotate.review.review_store import open_store
 from app.api.server import read_token
 from app.api.service import DEFAULT_MAX_UPLOAD, ServiceState, create_app
@@ -23,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=8000)
     parser.add_argument("--token-file", help="file holding the bearer token clients must send")
     parser.add_argument("--store", help="review store (default DATA/review.sqlite when it exists)")
+    parser.add_argument("--review", action="store_true",
+                        help="serve the review queue of a Grasp-Anything-6D folder's own grasps (their store is made on first use)")
     parser.add_argument("--base-pose", help='JSON {"T_base_camera": 4x4} for poses in the robot base frame and /reach')
     parser.add_argument("--max-upload-mb", type=float, default=DEFAULT_MAX_UPLOAD / 2**20, help="largest upload (default 50 MB)")
     parser.add_argument("--queue", type=int, default=8, help="requests that may wait for the model before a 503 (default 8)")
@@ -35,7 +38,8 @@ def build_state(args: argparse.Namespace) -> ServiceState:
     detector, why = load_detector(args.checkpoint, args.device)
     T = load_base_pose(args.base_pose) if args.base_pose else DEFAULT_T_BASE_CAMERA
     return ServiceState(
-        source, detector, why, open_store(args.data, args.store), load_robot(), T,
+        source, detector, why, review_store_for(args.data, args.store) if args.review else open_store(args.data, args.store),
+        load_robot(), T,
         max_upload=int(args.max_upload_mb * 2**20), queue_size=args.queue,
     )
 

@@ -275,16 +275,13 @@ class Dataset:
         """The path (or zip:member) of a file, for messages."""
         return self._sources[kind].label(name)
 
-    def _read(self, kind: str, name: str) -> bytes:
+    def read_bytes(self, kind: str, name: str) -> bytes:
+        """A file's bytes as stored (folder or zip member), unvalidated (the loaders below validate)."""
         return self._sources[kind].read(name)
 
     def stamp(self, kind: str, name: str) -> str:
         """A file's size and modification time (folder) or size and CRC (zip): what a resumed import compares."""
         return self._sources[kind].stamp(name)
-
-    def read_bytes(self, kind: str, name: str) -> bytes:
-        """A file's bytes as stored (folder or zip member), unvalidated: for copying a dataset part unchanged."""
-        return self._read(kind, name)
 
     # -- typed loaders: each validates and raises DatasetError naming the file
 
@@ -294,7 +291,7 @@ class Dataset:
         if name is None:
             return None
         label = self.label("pc", name)
-        return validate_points(loads_npy(self._read("pc", name), label), label)
+        return validate_points(loads_npy(self.read_bytes("pc", name), label), label)
 
     def load_mask(self, scene_id: str, obj: int, n_points: int | None = None) -> np.ndarray | None:
         """Object ``obj``'s mask as bool ``(N,)``, or None."""
@@ -302,7 +299,7 @@ class Dataset:
         if name is None:
             return None
         label = self.label("pc_mask", name)
-        return validate_mask(loads_npy(self._read("pc_mask", name), label), label, n_points)
+        return validate_mask(loads_npy(self.read_bytes("pc_mask", name), label), label, n_points)
 
     def load_grasps(self, scene_id: str, obj: int) -> Grasps | None:
         """Object ``obj``'s grasps, or None."""
@@ -310,7 +307,7 @@ class Dataset:
         if name is None:
             return None
         label = self.label("grasp", name)
-        return validate_grasps(safe_pickle.loads(self._read("grasp", name), label), label)
+        return validate_grasps(safe_pickle.loads(self.read_bytes("grasp", name), label), label)
 
     def load_prompts(self, scene_id: str) -> list[str] | None:
         """The scene's prompts (prompt i names object i), or None."""
@@ -318,7 +315,7 @@ class Dataset:
         if name is None:
             return None
         label = self.label("grasp_prompt", name)
-        return validate_prompts(safe_pickle.loads(self._read("grasp_prompt", name), label), label)
+        return validate_prompts(safe_pickle.loads(self.read_bytes("grasp_prompt", name), label), label)
 
     def load_scene(self, scene_id: str) -> Scene:
         """Everything stored for a scene; the first bad file raises DatasetError."""
@@ -359,14 +356,10 @@ def check_scene(reader: Any, scene_id: str) -> tuple[Scene, list[Problem]]:
 
     scene.points = attempt(reader.load_points, scene_id)
     n = None if scene.points is None else scene.points.shape[0]
-    for i in sorted(files.masks):
-        mask = attempt(reader.load_mask, scene_id, i, n)
-        if mask is not None:
-            scene.masks[i] = mask
-    for i in sorted(files.grasps):
-        grasps = attempt(reader.load_grasps, scene_id, i)
-        if grasps is not None:
-            scene.grasps[i] = grasps
+    masks = {i: attempt(reader.load_mask, scene_id, i, n) for i in sorted(files.masks)}
+    scene.masks = {i: m for i, m in masks.items() if m is not None}
+    grasps = {i: attempt(reader.load_grasps, scene_id, i) for i in sorted(files.grasps)}
+    scene.grasps = {i: g for i, g in grasps.items() if g is not None}
     scene.prompts = attempt(reader.load_prompts, scene_id)
     return scene, problems
 

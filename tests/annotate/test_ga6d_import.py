@@ -72,7 +72,7 @@ def test_broken_and_unmatched_files_are_reported_and_the_import_goes_on(ga6d_roo
 def test_the_real_fixtures_report_their_unmatched_grasp_files(samples_root, tmp_path, capsys):
     """The public samples are partial: grasp files of scenes whose cloud is not among them."""
     store = tmp_path / "r.sqlite"
-    assert main(["review", "--init", str(samples_root), "--store", str(store), "--no-model", "--json"]) == 0
+    assert main(["review", "--init", str(samples_root), "--store", str(store), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     ds = Dataset(samples_root)
     unmatched = [ds.label("grasp", n) for s in ds.scene_ids() if ds.files(s).pc is None for n in ds.files(s).grasps.values()]
@@ -122,3 +122,14 @@ def test_import_decide_export_import_keeps_every_decision(ga6d_root, tmp_path):
     third = ReviewStore(tmp_path / "c.sqlite", create=True)
     import_dataset(accepted_only, third, with_model=False)
     assert third.progress()["accepted"] == sum(s == "accepted" for s, *_ in decided.values()) == third.progress()["total"]
+
+
+def test_serve_review_serves_the_queue_of_a_folder_without_a_store(ga6d_root, tmp_path, ckpt):
+    from app.cli import build_parser
+    from app.commands.serve import build_state
+
+    folder = tmp_path / "set"
+    shutil.copytree(ga6d_root, folder)
+    args = build_parser("serve").parse_args(["serve", str(folder), "--review", "--checkpoint", str(ckpt)])
+    state = build_state(args)
+    assert state.store is not None and (folder / "review.sqlite").is_file() and state.store.progress()["total"] > 0
