@@ -9,6 +9,7 @@ import sys
 
 from app.signals import restore_interrupt
 from model.errors import LGrasp6DError
+from model.threads import apply_process_policy
 
 # name -> one-line help; the module app.commands.<name> provides add_arguments(parser) and run(args) -> int
 COMMANDS: dict[str, str] = {
@@ -59,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    apply_process_policy()  # numpy on one thread, torch on the free cores (model/threads.py)
     try:
         return int(_module(args.command).run(args) or 0)
     except LGrasp6DError as exc:

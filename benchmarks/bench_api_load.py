@@ -18,6 +18,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 
 from benchmarks.load_test import run_load
+from model.threads import apply_process_policy
 from app.api.server import BackgroundServer
 from app.api.service import ServiceState
 from app.clouds.scene_sources import open_source
@@ -36,6 +37,7 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=16)
     ap.add_argument("--steps", type=int, default=10)
     args = ap.parse_args()
+    apply_process_policy()  # as every front end does
     path = Path(args.checkpoint) if args.checkpoint else SHIPPED
     if not path.is_file():
         torch.manual_seed(0)

@@ -32,7 +32,7 @@ from model.io.ga6d_io import Dataset
 from model.sampling.detector import Detector
 from model.sampling.pipeline import Pipeline
 from model.sampling.plan import DetectRequest
-from model.threads import cores
+from model.threads import apply_process_policy, cores
 
 FURTHER_BUDGET_S = 0.2
 LOADED_BUDGET = {1: 1.5, 2: 2.5}  # x the quiet figure
@@ -102,6 +102,7 @@ def main() -> int:
     ap.add_argument("--busy", type=int, default=0, metavar="K", help="also measure beside K busy-loop processes")
     ap.add_argument("--json", action="store_true", help="print the default K's figures as JSON after the table")
     args = ap.parse_args()
+    apply_process_policy()  # as every front end does
     ks = args.k or sorted({1, 2, DEFAULT_OVERSAMPLE})
     detector = Detector.from_checkpoint(args.checkpoint, device="cpu")
     ds = Dataset(ROOT / "scenes")

@@ -46,7 +46,7 @@ from model.defaults import DEFAULT_OVERSAMPLE
 from model.io.checkpoint import save_checkpoint
 from model.network.network import LGrasp6DNet
 from model.sampling.detector import Detector
-from model.threads import cores
+from model.threads import apply_process_policy, cores
 
 BUDGET_S = 0.5
 FIRST_BUDGET_S = 0.3
@@ -148,6 +148,7 @@ def main() -> int:
     ap.add_argument("--busy", type=int, default=0, metavar="K", help="also measure beside K busy-loop processes")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON after the table")
     args = ap.parse_args()
+    apply_process_policy()  # as every front end does
     path, what = _checkpoint(args.checkpoint)
     detector = on_worker(Detector.from_checkpoint, path, device="cpu")  # as the viewer does: torch on its one compute thread
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)

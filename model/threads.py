@@ -26,11 +26,10 @@ is missing (not Linux) the policy uses every core, as torch does.
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import time
 from collections import deque
-
-import torch
 
 ENV = "LGRASP6D_THREADS"
 SAMPLE_S = 0.25  # how often the monitor reads the load
@@ -47,14 +46,20 @@ def cores() -> int:
 
 
 def _busy_ticks() -> int | None:
-    """Every core's busy time so far (``/proc/stat``: all but idle and iowait), clock ticks; None where unreadable."""
+    """The busy time so far of the cores this process may run on (``/proc/stat``'s ``cpuN`` lines: all but idle and
+    iowait), clock ticks; None where unreadable. Other cores' load (a container's neighbours) does not count."""
     try:
+        allowed = os.sched_getaffinity(0)
         with open("/proc/stat", "rb") as f:
-            fields = f.readline().split()[1:]
-    except OSError:
+            lines = [ln.split() for ln in f if ln.startswith(b"cpu") and ln[3:4].isdigit()]
+    except (OSError, AttributeError):
         return None
-    values = [int(v) for v in fields[:8]]
-    return sum(values) - values[3] - values[4]
+    total = 0
+    for fields in lines:
+        if int(fields[0][3:]) in allowed:
+            values = [int(v) for v in fields[1:9]]
+            total += sum(values) - values[3] - values[4]
+    return total if lines else None
 
 
 def _own_s() -> float:
@@ -133,29 +138,48 @@ def torch_threads(others: float | None = None, n_cores: int | None = None) -> in
 
 def use_threads() -> int:
     """Set the calling thread's torch intra-op threads by :func:`torch_threads`; the count set."""
+    import torch
+
+    _one_interop(torch)
     n = torch_threads()
     if torch.get_num_threads() != n:
         torch.set_num_threads(n)
     return n
 
 
+_INTEROP_SET = False
+
+
+def _one_interop(torch) -> None:
+    """Torch's inter-op pool at one thread, once, before it starts (afterwards it stays as it is)."""
+    global _INTEROP_SET
+    if not _INTEROP_SET:
+        _INTEROP_SET = True
+        try:
+            torch.set_num_interop_threads(1)
+        except RuntimeError:  # inter-op work already ran in this process
+            pass
+
+
 _APPLIED = False
 
 
 def apply_process_policy() -> None:
-    """What a front end sets once at start: numpy/scipy BLAS on one thread, torch inter-op on one, the load monitor running."""
+    """What a front end (the CLI, the viewer, the benchmarks) sets once at start: numpy/scipy BLAS on one thread, torch
+    inter-op on one, the load monitor running. A program embedding the pipeline may call it too; the pipeline itself
+    only sets the torch threads of the thread it runs on, per detection (:func:`use_threads`)."""
     global _APPLIED
     if _APPLIED:
         return
     _APPLIED = True
+    import numpy  # noqa: F401 - threadpoolctl limits the BLAS libraries loaded: numpy's must be
+
     try:
         from threadpoolctl import threadpool_limits
 
         threadpool_limits(1, user_api="blas")
     except ImportError:  # pragma: no cover - a dependency of the package
         pass
-    try:
-        torch.set_num_interop_threads(1)
-    except RuntimeError:  # inter-op work already ran in this process: its pool stays as it is
-        pass
+    if "torch" in sys.modules:  # else the first detection sets it (use_threads), torch is not imported for it
+        _one_interop(sys.modules["torch"])
     _MONITOR.start()

@@ -104,9 +104,39 @@ def fingers_never_hit() -> None:
     gripper._marker_hits = broken
 
 
+def threads_ignore_load() -> None:
+    """Torch always gets every core, whatever else runs (the collapse beside a busy process comes back)."""
+    from model import threads
+    threads.torch_threads = lambda others=None, n_cores=None: n_cores or threads.cores()
+
+
+def queue_head_drops_unscored() -> None:
+    """The store-wide queue's head forgets the grasps without a doubt score."""
+    from annotate.review import queue_head
+    real = queue_head.by_doubt
+
+    def broken(store, limit, offset=0):
+        return [g for g in real(store, limit, offset) if g.doubt is not None]
+    queue_head.by_doubt = broken
+
+
+def import_forgets_export_decisions() -> None:
+    """``review --init`` on an export does not restore its review.json decisions."""
+    _patch("annotate.review.ga6d_import", "exported_decisions", lambda root: {})
+
+
+def first_round_never_shown() -> None:
+    """The pipeline never hands the viewer its first round early."""
+    from model.sampling import candidates
+    _patch("model.sampling.pipeline", "sample_rounds", lambda plan: [(0, plan.samples)])
+    candidates.sample_rounds = lambda plan: [(0, plan.samples)]
+
+
 BREAKAGES = {f.__name__: f for f in (review_queue_divides_by_zero, accept_rest_never, grasp_success_never,
                                       simulated_review_never_accepts, ga6d_io_without_errstate, select_in_rect_flips_v,
-                                      label_panel_imports_annotate_panel, target_rate_negative, fingers_never_hit)}
+                                      label_panel_imports_annotate_panel, target_rate_negative, fingers_never_hit,
+                                      threads_ignore_load, queue_head_drops_unscored, import_forgets_export_decisions,
+                                      first_round_never_shown)}
 
 
 def pytest_configure(config) -> None:

@@ -37,7 +37,7 @@ import numpy as np
 
 from annotate.doubt.doubt import Doubt, DoubtModel
 from annotate.doubt.doubt_features import LazyNormals, grasp_features, point_labels
-from annotate.review.review_store import ACCEPTED, REJECTED, ReviewStore, doubt_rows
+from annotate.review.review_store import ACCEPTED, REJECTED, ReviewError, ReviewStore, doubt_rows
 from model.errors import LGrasp6DError
 from model.io import ga6d_io
 
@@ -85,20 +85,26 @@ class ImportReport:
                 "unscored": self.unscored, "restored": self.restored, "problems": self.problems}
 
 
-def exported_decisions(root: Path) -> dict[tuple[str, int], dict[int, tuple[str, str, float | None]]]:
+def exported_decisions(root: Path) -> dict:
     """The decisions an export (``lgrasp6d export``) recorded in ``ROOT/review.json``, by the grasps' rows in its
-    files: ``{(scene, object): {row: (status, reviewer, time)}}``; empty when there is none or it is not ours."""
+    files: ``{(scene, object): {row: (status, reviewer, time)}}``, and under ``"machine"`` the filters' reasons of
+    the grasps they rejected; empty when there is none or it is not ours."""
     path = root / "review.json"
     try:
         doc = json.loads(path.read_text())
         records = doc["grasps"]
     except (OSError, ValueError, KeyError, TypeError):
         return {}
-    out: dict[tuple[str, int], dict[int, tuple[str, str, float | None]]] = {}
+    out: dict = {"machine": {}}  # also {"machine": {scene: {(object, row): the filters' reason}}}
     for r in records if isinstance(records, list) else []:
         try:
-            if r.get("status") in (ACCEPTED, REJECTED) and r.get("exported_index") is not None:
-                out.setdefault((str(r["scene"]), int(r["object"])), {})[int(r["exported_index"])] = (
+            if r.get("exported_index") is None:
+                continue
+            scene, obj, row = str(r["scene"]), int(r["object"]), int(r["exported_index"])
+            if r.get("reason"):  # the machine's verdict travels with the grasp
+                out["machine"].setdefault(scene, {})[(obj, row)] = str(r["reason"])
+            if r.get("status") in (ACCEPTED, REJECTED):
+                out.setdefault((scene, obj), {})[row] = (
                     r["status"], str(r.get("reviewer") or "imported"), None if r.get("time") is None else float(r["time"]))
         except (AttributeError, KeyError, TypeError, ValueError):
             continue
@@ -197,12 +203,14 @@ def doubts_of(parts: dict[str, np.ndarray], model: DoubtModel) -> list[Doubt]:
 _WORKER: dict = {}
 
 
-def _init_worker(root: str, clouds: str | None, checkpoint: str | None, with_model: bool, weights: str | None) -> None:
+def _init_worker(root: str, clouds: str | None, checkpoint: str | None, with_model: bool, weights: str | None,
+                 limit_threads: bool = True) -> None:
     from threadpoolctl import threadpool_limits
 
     from annotate.doubt.doubt import load
 
-    threadpool_limits(1)  # one process a core: numpy's own threads would only contend
+    if limit_threads:
+        threadpool_limits(1)  # a worker process a core: numpy's own threads would only contend
 
     _WORKER["dataset"] = ga6d_io.Dataset(root, clouds)
     _WORKER["model"] = load(Path(weights)) if weights else load_cloud_model()
@@ -246,8 +254,10 @@ def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path |
         if not dataset.files(sid).grasps:
             continue
         report.scenes += 1
-        if store.get_meta(META_PREFIX + sid) == scene_record(dataset, sid, settings):
+        kept = _kept_record(store, sid)
+        if kept is not None and kept[0] == scene_record(dataset, sid, settings):
             report.resumed += 1
+            report.problems.extend(kept[1])  # a resumed scene's problems are still its problems
             if progress:
                 progress(1)
             continue
@@ -255,20 +265,50 @@ def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path |
     earlier = exported_decisions(Path(root))
     for done in _results(str(root), None if clouds is None else str(clouds), todo, settings, checkpoint, with_model,
                          workers, weights):
-        store.put_objects(done.scene, [(r.obj, r.poses, r.widths, [None] * len(r.widths), r.doubts) for r in done.objects])
-        for rows in done.objects:
-            report.grasps += len(rows.widths)
-            report.unscored += 0 if rows.doubts is not None else len(rows.widths)
-            for idx, (status, reviewer, at) in sorted(earlier.get((done.scene, rows.obj), {}).items()):
-                if idx < len(rows.widths) and store.grasp(done.scene, rows.obj, idx).decision_id is None:
-                    store.decide(done.scene, rows.obj, [idx], status, reviewer, at=at)
-                    report.restored += 1
-        report.problems.extend(done.problems)
-        store.set_meta(META_PREFIX + done.scene, done.record)
-        report.written += 1
+        _write_scene(store, done, earlier, report)
         if progress:
             progress(1)
     return report
+
+
+def _kept_record(store: ReviewStore, sid: str) -> tuple[str, list[dict]] | None:
+    """A scene's import record as the store keeps it: its files' digest and the problems met then."""
+    value = store.get_meta(META_PREFIX + sid)
+    if value is None:
+        return None
+    try:
+        doc = json.loads(value)
+        return str(doc["record"]), list(doc["problems"])
+    except (ValueError, KeyError, TypeError):
+        return None  # not ours: the scene is imported again
+
+
+def _write_scene(store: ReviewStore, done: SceneImport, earlier: dict, report: ImportReport) -> None:
+    """One scene's rows into the store (the driver alone writes), an export's decisions restored, its record kept."""
+    machine = earlier.get("machine", {}).get(done.scene, {})
+    objects = [(r.obj, r.poses, r.widths, [machine.get((r.obj, k)) for k in range(len(r.widths))], r.doubts)
+               for r in done.objects]
+    problems = list(done.problems)
+    try:
+        store.put_objects(done.scene, objects)
+    except ReviewError as exc:  # an object shrank below grasps someone decided: keep everything as it was
+        report.problems.extend(problems + [{"file": done.scene, "reason": f"not re-imported: {exc}"}])
+        return
+    present = {r.obj for r in done.objects}
+    for obj in store.objects(done.scene):
+        if obj not in present:
+            problems.append({"file": f"{done.scene} object {obj}",
+                             "reason": "its grasp file is gone or unreadable: the grasps imported earlier stay in the store"})
+    for rows in done.objects:
+        report.grasps += len(rows.widths)
+        report.unscored += 0 if rows.doubts is not None else len(rows.widths)
+        for idx, (status, reviewer, at) in sorted(earlier.get((done.scene, rows.obj), {}).items()):
+            if idx < len(rows.widths) and not store.ever_decided(done.scene, rows.obj, idx):  # an undo stays undone
+                store.decide(done.scene, rows.obj, [idx], status, reviewer, at=at)
+                report.restored += 1
+    report.problems.extend(problems)
+    store.set_meta(META_PREFIX + done.scene, json.dumps({"record": done.record, "problems": problems}))
+    report.written += 1
 
 
 def _results(root: str, clouds: str | None, todo: list[str], settings: str, checkpoint: str | None, with_model: bool,
@@ -278,9 +318,16 @@ def _results(root: str, clouds: str | None, todo: list[str], settings: str, chec
         return
     args = (root, clouds, checkpoint, with_model, weights)
     if workers <= 1:
-        _init_worker(*args)
-        for sid in todo:
-            yield from _work([sid], settings)
+        from threadpoolctl import threadpool_limits
+
+        _init_worker(*args, limit_threads=False)
+        try:
+            for sid in todo:
+                with threadpool_limits(1):  # as a worker runs; the caller's own limits come back after each scene
+                    done = _work([sid], settings)
+                yield from done
+        finally:
+            _WORKER.clear()
         return
     import multiprocessing as mp
 
@@ -291,17 +338,15 @@ def _results(root: str, clouds: str | None, todo: list[str], settings: str, chec
 
 
 def review_store_for(root: str | Path, store: str | Path | None = None) -> ReviewStore:
-    """The review store of a Grasp-Anything-6D folder's own grasps (``store``, else ``ROOT/review.sqlite``): opened
-    when it holds grasps, else made now from the folder's grasp files with cloud-only doubts (progress on stderr)."""
+    """The review store of a Grasp-Anything-6D folder's own grasps (``store``, else ``ROOT/review.sqlite``), made or
+    brought up to date from the folder's grasp files with cloud-only doubts (a resumed import; progress on stderr)."""
     from tqdm import tqdm
 
     from annotate.review.review_store import default_store_path
 
     path = Path(store) if store is not None else default_store_path(root)
     opened = ReviewStore(path, create=True)
-    if opened.progress()["total"]:
-        return opened
-    dataset = ga6d_io.Dataset(root)
+    dataset = ga6d_io.Dataset(root)  # an interrupted first import resumes; an unchanged dataset costs a stat per file
     total = sum(1 for s in dataset.scene_ids() if dataset.files(s).grasps)
     if not total:
         raise LGrasp6DError(f"{root} has no grasp files (grasp/) to review")

@@ -206,6 +206,8 @@ def plant_dataset(src: str | Path, out: str | Path, rate: float, seed: int,
     src, out = Path(src), Path(out)
     if out.resolve() == src.resolve():
         raise InputError("--out must be another folder: the source dataset is never changed")
+    if out.exists() and any(out.iterdir()):
+        raise InputError(f"{out} already exists and is not empty; plant into a new folder (nothing of an earlier run may stay)")
     try:
         dataset = ga6d_io.Dataset(src)
     except LGrasp6DError as exc:
@@ -216,8 +218,7 @@ def plant_dataset(src: str | Path, out: str | Path, rate: float, seed: int,
         for kind, names in (("pc", [files.pc]), ("pc_mask", list(files.masks.values())), ("grasp_prompt", [files.prompts])):
             for name in names:
                 if name is not None:
-                    data = dataset.read_bytes(kind, name)
-                    write_atomic(out / kind / name, lambda fh, data=data: fh.write(data))
+                    _copy(dataset, kind, name, out, report)
         points, masks, grasps = None, {}, {}
         try:
             points = dataset.load_points(sid)
@@ -235,8 +236,7 @@ def plant_dataset(src: str | Path, out: str | Path, rate: float, seed: int,
                 grasps[obj] = dataset.load_grasps(sid, obj)
             except LGrasp6DError as exc:
                 report.problems.append({"file": dataset.label("grasp", name), "reason": f"{exc} (copied unchanged, nothing planted)"})
-                data = dataset.read_bytes("grasp", name)
-                write_atomic(out / "grasp" / name, lambda fh, data=data: fh.write(data))
+                _copy(dataset, "grasp", name, out, report)
         planted, found = plant_scene(sid, grasps, points, masks, rate, seed)
         for obj, g in planted.items():
             ga6d_io.write_grasps(out, sid, obj, g.poses, g.widths)
@@ -247,6 +247,16 @@ def plant_dataset(src: str | Path, out: str | Path, rate: float, seed: int,
             progress(1)
     write_truth(out, rate, seed, report.planted)
     return report
+
+
+def _copy(dataset: ga6d_io.Dataset, kind: str, name: str, out: Path, report: PlantReport) -> None:
+    """A file copied byte for byte, or a problem when it cannot be read (the run goes on)."""
+    try:
+        data = dataset.read_bytes(kind, name)
+    except LGrasp6DError as exc:
+        report.problems.append({"file": dataset.label(kind, name), "reason": f"{exc} (not copied)"})
+        return
+    write_atomic(out / kind / name, lambda fh: fh.write(data))
 
 
 def write_truth(root: str | Path, rate: float, seed: int, planted: list[PlantedGrasp]) -> Path:

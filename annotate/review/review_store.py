@@ -40,8 +40,8 @@ STORE_NAME = "review.sqlite"
 from annotate.review.statuses import (ACCEPTED, AUTO_OK, AUTO_REJECTED, DECISIONS, DOUBT_BANDS, EXPECTED_WRONG,  # noqa: F401
                                       REJECTED, SORT_KEY, UNSCORED_ERRORS, UNSCORED_SORT)
 
-SCHEMA_VERSION = 2
-READABLE_SCHEMAS = (1, 2)  # 1: before doubts; upgraded in place by adding the table
+SCHEMA_VERSION = 3  # 3: store-wide counts kept in meta (an older writer would not keep them up to date)
+READABLE_SCHEMAS = (1, 2, 3)  # 1: before doubts; upgraded in place by adding the table
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -203,6 +203,11 @@ class ReviewStore:
                 obj = int(obj)
                 rows = [(scene, obj, k, AUTO_OK if reason is None else AUTO_REJECTED, reason, pose.tobytes(), float(width))
                         for k, (pose, width, reason) in enumerate(zip(np.ascontiguousarray(poses, np.float64), widths, reasons))]
+                lost = [r[0] for r in con.execute("SELECT DISTINCT idx FROM decisions WHERE scene = ? AND obj = ? AND idx >= ? "
+                                                  "ORDER BY idx", (scene, obj, len(rows)))]
+                if lost:  # nothing of this call is written: decisions are never dropped
+                    raise ReviewError(f"{scene} object {obj} now has {len(rows)} grasps, but grasps {lost} beyond them were "
+                                      "decided; their decisions are kept and this object is not rewritten")
                 store_totals.count_object(con, totals, scene, obj, -1)
                 con.execute("DELETE FROM grasps WHERE scene = ? AND obj = ? AND idx >= ?", (scene, obj, len(rows)))
                 con.executemany(
@@ -306,6 +311,7 @@ class ReviewStore:
         """
         if by not in self.ORDERS:
             raise ReviewError(f"a queue is ordered by {', '.join(map(repr, self.ORDERS))}, not {by!r}")
+        limit = None if limit is None else max(0, int(limit))
         if scene is None and obj is None and limit is not None and by != "index":
             return (queue_head.by_doubt if by == "doubt" else queue_head.by_scene)(self, int(limit))
         where, args = self._where(scene, obj, list(self._UNDECIDED))
@@ -430,6 +436,11 @@ class ReviewStore:
                 raise ReviewError(f"nothing of {reviewer!r} to undo")
             con.execute("UPDATE decisions SET undone = 1 WHERE id = ?", (row[0],))
         return self.grasp(row[1], row[2], row[3])
+
+    def ever_decided(self, scene: str, obj: int, idx: int) -> bool:
+        """Whether anyone ever decided this grasp (an undone decision counts: the undo was a decision too)."""
+        return self._con().execute("SELECT 1 FROM decisions WHERE scene = ? AND obj = ? AND idx = ? LIMIT 1",
+                                   (scene, int(obj), int(idx))).fetchone() is not None
 
     def history(self) -> list[dict]:
         """Every decision, undone ones included, oldest first."""

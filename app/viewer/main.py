@@ -23,6 +23,7 @@ from app.ik.base_pose import DEFAULT_T_BASE_CAMERA, load_base_pose
 from app.ik.robot import Robot, load_robot
 from app.clouds.scene_sources import DatasetSource, SceneSource, open_source
 from app.signals import restore_interrupt
+from model.threads import apply_process_policy
 from app.viewer.session import ViewerSession
 from app.viewer.tab import ViewerTab
 from app.viewer.worker import on_worker
@@ -152,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     restore_interrupt()  # started with `&` from a script, SIGINT arrives ignored: Ctrl+C / kill -INT must still stop it
     args = build_parser().parse_args(argv)
+    apply_process_policy()  # numpy on one thread, torch on the free cores (model/threads.py)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         source = open_source(args.data)

@@ -49,7 +49,7 @@ from model.sampling.guidance import GuidanceForm
 from model.sampling.plan import DetectionPlan, DetectRequest, progress_interval
 from model.sampling.candidates import Candidates, sample_rounds
 from model.sampling.target import centroid_target
-from model.threads import apply_process_policy, use_threads
+from model.threads import use_threads
 from model.geometry.grasp import MAX_WIDTH, poses_to_vectors, twin_distance_matrix
 from model.geometry.gripper import grasp_checks
 
@@ -280,7 +280,6 @@ class Pipeline:
     """A detector (and the grasp evaluator its checkpoint carries) behind :meth:`run`; one per process is enough."""
 
     def __init__(self, detector: Detector, cache_size: int = SCENE_CACHE_SIZE) -> None:
-        apply_process_policy()
         self.detector = detector
         self.scenes = SceneCache(cache_size)
         matcher = getattr(detector, "grounding", None)  # None: a detector still to be loaded, or a checkpoint without one

@@ -133,3 +133,81 @@ def test_serve_review_serves_the_queue_of_a_folder_without_a_store(ga6d_root, tm
     args = build_parser("serve").parse_args(["serve", str(folder), "--review", "--checkpoint", str(ckpt)])
     state = build_state(args)
     assert state.store is not None and (folder / "review.sqlite").is_file() and state.store.progress()["total"] > 0
+
+
+def test_a_grasp_file_that_shrinks_below_a_decision_is_reported_not_lost(ga6d_root, tmp_path):
+    from model.io import ga6d_io
+
+    root = tmp_path / "set"
+    shutil.copytree(ga6d_root, root)
+    store = ReviewStore(tmp_path / "r.sqlite", create=True)
+    import_dataset(root, store, with_model=False)
+    ds = Dataset(root)
+    sid = ds.scene_ids()[0]
+    obj = sorted(ds.files(sid).grasps)[0]
+    g = ds.load_grasps(sid, obj)
+    last = len(g.widths) - 1
+    store.decide(sid, obj, [last], REJECTED, "ana")
+    ga6d_io.write_grasps(root, sid, obj, g.poses[:2], g.widths[:2])  # a re-download with fewer grasps
+    report = import_dataset(root, store, with_model=False)
+    assert any("not re-imported" in p["reason"] and str(last) in p["reason"] for p in report.problems)
+    assert store.grasp(sid, obj, last).status == REJECTED, "the decision is kept"
+    again = import_dataset(root, store, with_model=False)
+    assert any("not re-imported" in p["reason"] for p in again.problems), "and it is tried, and reported, again"
+
+
+def test_a_resumed_run_reports_its_problems_again_and_an_interrupted_first_import_finishes(ga6d_root, tmp_path):
+    from annotate.review.ga6d_import import review_store_for
+
+    root = tmp_path / "set"
+    shutil.copytree(ga6d_root, root)
+    first_mask = sorted((root / "pc_mask").glob("*_0.npy"))[0]
+    first_mask.unlink()
+    store = ReviewStore(tmp_path / "r.sqlite", create=True)
+    one = import_dataset(root, store, with_model=False)
+    two = import_dataset(root, store, with_model=False)
+    assert two.written == 0 and two.problems == one.problems and one.problems
+    # a first import stopped after one scene (Ctrl-C): the next start finishes it
+    part = ReviewStore(tmp_path / "part.sqlite", create=True)
+    from annotate.review import ga6d_import
+
+    real = ga6d_import._write_scene
+    calls = []
+
+    def stop_after_one(*args):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(1)
+        real(*args)
+
+    ga6d_import._write_scene = stop_after_one
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            import_dataset(root, part, with_model=False)
+    finally:
+        ga6d_import._write_scene = real
+    assert len(part.scenes()) == 1
+    finished = review_store_for(root, tmp_path / "part.sqlite")
+    assert finished.progress() == store.progress()
+
+
+def test_an_undone_decision_stays_undone_and_machine_verdicts_travel_with_an_export(ga6d_root, tmp_path):
+    from annotate.review.export import export_reviewed
+
+    store = ReviewStore(tmp_path / "a.sqlite", create=True)
+    import_dataset(ga6d_root, store, with_model=False)
+    a, b = store.waiting(limit=2)
+    store.decide(a.scene, a.obj, [a.idx], "accepted", "ana")
+    store.put_lifted(b.scene, b.obj, *(lambda gs: (np.stack([g.pose for g in gs]), np.array([g.width for g in gs]),
+                                                   ["collision" if g.idx == b.idx else None for g in gs]))(store.grasps(b.scene, b.obj)))
+    out = tmp_path / "export"
+    export_reviewed(store, ga6d_root, out, include_all=True)
+    again = ReviewStore(tmp_path / "b.sqlite", create=True)
+    import_dataset(out, again, with_model=False)
+    assert again.grasp(b.scene, b.obj, b.idx).status == "auto_rejected" and again.grasp(b.scene, b.obj, b.idx).reason == "collision"
+    assert again.grasp(a.scene, a.obj, a.idx).status == "accepted"
+    again.undo("ana")
+    victim = out / "grasp" / f"{a.scene}_{a.obj}"
+    victim.write_bytes(victim.read_bytes())  # the export's files change: the scene is read again
+    import_dataset(out, again, with_model=False)
+    assert again.grasp(a.scene, a.obj, a.idx).status == "auto_ok", "an undo is a decision too: not restored over"

@@ -30,10 +30,10 @@ def test_same_seed_same_bytes_and_the_source_untouched(ga6d_root, tmp_path):
     before = _files(ga6d_root)
     a = plant_dataset(ga6d_root, tmp_path / "a", 0.1, seed=3)
     b = plant_dataset(ga6d_root, tmp_path / "b", 0.1, seed=3)
-    assert _files(tmp_path / "a") == _files(tmp_path / "b")
+    assert _files(tmp_path / "a") == _files(tmp_path / "b") and a.planted == b.planted
     assert _files(ga6d_root) == before, "the source dataset is never changed"
     c = plant_dataset(ga6d_root, tmp_path / "c", 0.1, seed=4)
-    assert [p for p in c.planted] != [p for p in a.planted]
+    assert c.planted != a.planted
     truth = read_truth(tmp_path / "a")
     assert truth == sorted(a.planted, key=lambda p: (p.scene, p.object, p.grasp))
     assert 0.07 * a.grasps <= len(truth) <= 0.13 * a.grasps, "about the asked share of grasps is planted"
