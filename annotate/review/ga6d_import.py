@@ -26,7 +26,9 @@ Workers compute, the caller alone writes the store, scene by scene in order.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -48,6 +50,7 @@ META_PREFIX = "import:"
 # fitted by benchmarks/bench_review_import.py --fit on planted 6-D errors of ga6d-style scenes
 CLOUD_WEIGHTS = Path(__file__).resolve().parents[1] / "doubt" / "doubt_weights_cloud.json"
 CHUNK = 4  # scenes per worker task
+IN_FLIGHT = 3  # tasks per worker submitted ahead of the writer
 
 
 @dataclass
@@ -245,6 +248,10 @@ def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path |
         from model.sampling.default_checkpoint import resolve_checkpoint
 
         checkpoint = str(resolve_checkpoint(checkpoint))  # a missing model is the caller's error, before any work
+    if store.totals()["auto_ok"] + store.totals()["auto_rejected"] and not store.count(
+            f"SELECT COUNT(*) FROM meta WHERE key LIKE '{META_PREFIX}%'"):
+        raise ReviewError(f"{store.path} holds grasps that no dataset import wrote (lifted by `lgrasp6d lift`?); "
+                          "import into a store of its own (--store)")
     dataset = ga6d_io.Dataset(root, clouds)
     report = ImportReport(problems=[{"file": p.file, "reason": p.reason} for p in dataset.open_problems + dataset.name_problems()])
     model_name = (Path(weights).name if weights else "cloud") + (f"+model:{checkpoint or 'default'}" if with_model else "")
@@ -331,9 +338,15 @@ def _results(root: str, clouds: str | None, todo: list[str], settings: str, chec
         return
     import multiprocessing as mp
 
-    chunks = [todo[i:i + CHUNK] for i in range(0, len(todo), CHUNK)]
+    chunks = iter([todo[i:i + CHUNK] for i in range(0, len(todo), CHUNK)])
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=args) as pool:
-        for part in pool.map(_work, chunks, [settings] * len(chunks)):
+        # a bounded window of tasks in flight, taken in order: finished scenes never pile up faster than the writer
+        window = deque(pool.submit(_work, chunk, settings) for chunk in itertools.islice(chunks, IN_FLIGHT * workers))
+        while window:
+            part = window.popleft().result()
+            nxt = next(chunks, None)
+            if nxt is not None:
+                window.append(pool.submit(_work, nxt, settings))
             yield from part
 
 

@@ -211,3 +211,21 @@ def test_an_undone_decision_stays_undone_and_machine_verdicts_travel_with_an_exp
     victim.write_bytes(victim.read_bytes())  # the export's files change: the scene is read again
     import_dataset(out, again, with_model=False)
     assert again.grasp(a.scene, a.obj, a.idx).status == "auto_ok", "an undo is a decision too: not restored over"
+
+
+def test_a_store_lifted_by_lift_is_not_mixed_with_an_import(ga6d_root, tmp_path):
+    from annotate.review.review_store import ReviewError
+
+    store = ReviewStore(tmp_path / "lifted.sqlite", create=True)
+    store.put_lifted("some-scene", 0, np.tile(np.eye(4), (2, 1, 1)), np.full(2, 0.05), [None, "collision"])
+    with pytest.raises(ReviewError, match="store of its own"):
+        import_dataset(ga6d_root, store, with_model=False)
+
+
+def test_two_workers_write_what_one_writes(ga6d_root, tmp_path):
+    one, two = ReviewStore(tmp_path / "1.sqlite", create=True), ReviewStore(tmp_path / "2.sqlite", create=True)
+    import_dataset(ga6d_root, one, with_model=False, workers=1)
+    import_dataset(ga6d_root, two, with_model=False, workers=2)
+    a, b = one.grasps(), two.grasps()
+    assert [(g.scene, g.obj, g.idx, g.doubt, g.reasons) for g in a] == [(g.scene, g.obj, g.idx, g.doubt, g.reasons) for g in b]
+    assert all(np.array_equal(x.pose, y.pose) for x, y in zip(a, b))
