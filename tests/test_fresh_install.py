@@ -214,7 +214,8 @@ def test_the_constraints_pin_every_declared_dependency_exactly():
             assert _norm(name) not in pins, f"{name} pinned twice"
             pins[_norm(name)] = version
     project = _pyproject()
-    for requirement in project["dependencies"] + project["optional-dependencies"]["test"]:
+    extras = project["optional-dependencies"]
+    for requirement in project["dependencies"] + extras["test"] + extras["ray"]:
         assert _requirement_name(requirement) in pins, f"{requirement} is declared but not pinned in constraints.txt"
     assert pins["torch"] == "2.13.0"
     readme = (REPO / "README.md").read_text()

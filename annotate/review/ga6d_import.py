@@ -26,11 +26,8 @@ Workers compute, the caller alone writes the store, scene by scene in order.
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
-from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -41,6 +38,7 @@ from annotate.doubt.doubt import Doubt, DoubtModel
 from annotate.doubt.doubt_features import LazyNormals, grasp_features, point_labels
 from annotate.review.review_store import ACCEPTED, REJECTED, ReviewError, ReviewStore, doubt_rows
 from model.errors import LGrasp6DError
+from model.executors import choose, run_ordered
 from model.io import ga6d_io
 
 if TYPE_CHECKING:  # torch is imported only when the model's opinion is asked for
@@ -50,7 +48,6 @@ META_PREFIX = "import:"
 # fitted by benchmarks/bench_review_import.py --fit on planted 6-D errors of ga6d-style scenes
 CLOUD_WEIGHTS = Path(__file__).resolve().parents[1] / "doubt" / "doubt_weights_cloud.json"
 CHUNK = 4  # scenes per worker task
-IN_FLIGHT = 3  # tasks per worker submitted ahead of the writer
 
 
 @dataclass
@@ -206,22 +203,21 @@ def doubts_of(parts: dict[str, np.ndarray], model: DoubtModel) -> list[Doubt]:
 _WORKER: dict = {}
 
 
-def _init_worker(root: str, clouds: str | None, checkpoint: str | None, with_model: bool, weights: str | None,
-                 limit_threads: bool = True) -> None:
-    from threadpoolctl import threadpool_limits
-
+def _init_worker(root: str, clouds: str | None, checkpoint: str | None, with_model: bool, weights: str | None) -> None:
     from annotate.doubt.doubt import load
-
-    if limit_threads:
-        threadpool_limits(1)  # a worker process a core: numpy's own threads would only contend
 
     _WORKER["dataset"] = ga6d_io.Dataset(root, clouds)
     _WORKER["model"] = load(Path(weights)) if weights else load_cloud_model()
     _WORKER["opinion"] = _opinion(checkpoint) if with_model else None
 
 
-def _work(sids: Sequence[str], settings: str) -> list[SceneImport]:
-    return [read_scene(_WORKER["dataset"], sid, _WORKER["opinion"], _WORKER["model"], settings) for sid in sids]
+def _work(task: tuple[Sequence[str], str]) -> list[SceneImport]:
+    """A few scenes read and scored (a task: scene ids and the settings), numpy on one thread as one worker a core."""
+    from threadpoolctl import threadpool_limits
+
+    sids, settings = task
+    with threadpool_limits(1):  # the caller's own limits come back after the task (the local executor runs here)
+        return [read_scene(_WORKER["dataset"], sid, _WORKER["opinion"], _WORKER["model"], settings) for sid in sids]
 
 
 def _opinion(checkpoint: str | None) -> ModelOpinion:
@@ -242,8 +238,12 @@ def load_cloud_model() -> DoubtModel:
 
 def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path | None = None, with_model: bool = False,
                    checkpoint: str | None = None, workers: int = 1, weights: str | None = None,
-                   progress: Callable[[int], None] | None = None) -> ImportReport:
-    """Import every scene's grasp files of ``root`` into ``store`` (see the module docstring); a report of what was done."""
+                   progress: Callable[[int], None] | None = None, executor: str | None = None,
+                   address: str | None = None) -> ImportReport:
+    """Import every scene's grasp files of ``root`` into ``store`` (see the module docstring); a report of what was done.
+
+    ``executor`` (:mod:`model.executors`: local, processes, ray; default processes for several workers) runs the
+    scenes' reading and scoring; the results come back in order and this process alone writes the store."""
     if with_model:
         from model.sampling.default_checkpoint import resolve_checkpoint
 
@@ -271,7 +271,7 @@ def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path |
         todo.append(sid)
     earlier = exported_decisions(Path(root))
     for done in _results(str(root), None if clouds is None else str(clouds), todo, settings, checkpoint, with_model,
-                         workers, weights):
+                         workers, weights, executor, address):
         _write_scene(store, done, earlier, report)
         if progress:
             progress(1)
@@ -319,35 +319,16 @@ def _write_scene(store: ReviewStore, done: SceneImport, earlier: dict, report: I
 
 
 def _results(root: str, clouds: str | None, todo: list[str], settings: str, checkpoint: str | None, with_model: bool,
-             workers: int, weights: str | None) -> Iterator[SceneImport]:
-    """Each scene's import, in ``todo``'s order, computed here or by ``workers`` processes."""
-    if not todo:
-        return
-    args = (root, clouds, checkpoint, with_model, weights)
-    if workers <= 1:
-        from threadpoolctl import threadpool_limits
-
-        _init_worker(*args, limit_threads=False)
-        try:
-            for sid in todo:
-                with threadpool_limits(1):  # as a worker runs; the caller's own limits come back after each scene
-                    done = _work([sid], settings)
-                yield from done
-        finally:
-            _WORKER.clear()
-        return
-    import multiprocessing as mp
-
-    chunks = iter([todo[i:i + CHUNK] for i in range(0, len(todo), CHUNK)])
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=args) as pool:
-        # a bounded window of tasks in flight, taken in order: finished scenes never pile up faster than the writer
-        window = deque(pool.submit(_work, chunk, settings) for chunk in itertools.islice(chunks, IN_FLIGHT * workers))
-        while window:
-            part = window.popleft().result()
-            nxt = next(chunks, None)
-            if nxt is not None:
-                window.append(pool.submit(_work, nxt, settings))
+             workers: int, weights: str | None, executor: str | None = None, address: str | None = None
+             ) -> Iterator[SceneImport]:
+    """Each scene's import, in ``todo``'s order, computed here, by worker processes or on Ray (:mod:`model.executors`)."""
+    chunks = [(todo[i:i + CHUNK], settings) for i in range(0, len(todo), CHUNK)]
+    try:
+        for part in run_ordered(chunks, _work, init=_init_worker, init_args=(root, clouds, checkpoint, with_model, weights),
+                                executor=choose(executor, workers), workers=workers, address=address):
             yield from part
+    finally:
+        _WORKER.clear()
 
 
 def review_store_for(root: str | Path, store: str | Path | None = None) -> ReviewStore:

@@ -30,7 +30,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init", metavar="DATASET",
                         help="import the grasp files of a Grasp-Anything-6D dataset into the store (created if missing), "
                              "each grasp with its doubt; a re-run resumes and keeps every decision")
-    parser.add_argument("--workers", type=int, default=1, help="with --init: processes computing doubts (default 1)")
+    parser.add_argument("--workers", type=int, default=1, help="with --init: workers computing doubts (default 1)")
+    parser.add_argument("--executor", choices=("local", "processes", "ray"),
+                        help="with --init: where the workers run (default: processes for --workers > 1, else here); "
+                             'ray needs pip install "lgrasp6d[ray]"')
+    parser.add_argument("--ray-address", help="with --executor ray: a running cluster (auto or HOST:PORT; default: a local one)")
     parser.add_argument("--model-opinion", action="store_true",
                         help="with --init: also ask the detector (its evaluator's P(success), its own grasps nearby) and keep "
                              "those parts; fitted on planted errors they carried no weight, and they cost about 8x the "
@@ -85,7 +89,8 @@ def _init(args: argparse.Namespace) -> int:
     total = sum(1 for s in dataset.scene_ids() if dataset.files(s).grasps)
     with tqdm(total=total, unit="scene", desc="review --init", disable=args.json) as bar:
         report = import_dataset(args.init, store, with_model=args.model_opinion, checkpoint=args.checkpoint,
-                                workers=args.workers, progress=bar.update)
+                                workers=args.workers, progress=bar.update, executor=args.executor,
+                                address=args.ray_address)
     if args.json:
         print(json.dumps({"store": str(path), **report.to_json()}))
         return 0

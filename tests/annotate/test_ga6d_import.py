@@ -229,3 +229,14 @@ def test_two_workers_write_what_one_writes(ga6d_root, tmp_path):
     a, b = one.grasps(), two.grasps()
     assert [(g.scene, g.obj, g.idx, g.doubt, g.reasons) for g in a] == [(g.scene, g.obj, g.idx, g.doubt, g.reasons) for g in b]
     assert all(np.array_equal(x.pose, y.pose) for x, y in zip(a, b))
+
+
+def test_ray_writes_what_one_process_writes(ga6d_root, tmp_path):
+    """``review --init --executor ray`` on a local cluster the run starts itself: the same store as one process."""
+    pytest.importorskip("ray", reason='Ray is optional: pip install -e ".[ray,test]" to run the Ray tests')
+    one, ray_store = ReviewStore(tmp_path / "1.sqlite", create=True), ReviewStore(tmp_path / "r.sqlite", create=True)
+    import_dataset(ga6d_root, one, with_model=False)
+    report = import_dataset(ga6d_root, ray_store, with_model=False, workers=2, executor="ray")
+    assert report.written == report.scenes
+    a, b = one.grasps(), ray_store.grasps()
+    assert [(g.scene, g.obj, g.idx, g.doubt, g.reasons) for g in a] == [(g.scene, g.obj, g.idx, g.doubt, g.reasons) for g in b]
