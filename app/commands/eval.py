@@ -12,7 +12,8 @@ from dataclasses import replace
 from app.clouds.source_dataset import SourceDataset, open_scenes
 from app.commands.sample import add_sampler_arguments, pipeline_from_args, request_from_args
 from model.errors import LGrasp6DError
-from model.evaluation.evaluate import SMALL_OBJECT_POINTS, evaluate
+from model.evaluation.evaluate import SMALL_OBJECT_POINTS, EvalWorkers, evaluate
+from model.sampling.default_checkpoint import resolve_checkpoint
 
 LABELS = {
     "success_rate": "grasp success (collision-free, on the named object)",
@@ -54,6 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="only scenes with a same-category distractor (two prompts ending in the same noun)",
     )
+    parser.add_argument("--workers", type=int, default=1, help="workers scoring the pairs (default 1: here)")
+    parser.add_argument("--executor", choices=("local", "processes", "ray"),
+                        help="where the workers run (default: processes for --workers > 1); the metrics are those of "
+                             'one process either way; ray needs pip install "lgrasp6d[ray]"')
+    parser.add_argument("--ray-address", help="with --executor ray: a running cluster (auto or HOST:PORT; default: a local one)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,8 +75,16 @@ def run(args: argparse.Namespace) -> int:
     split = args.split or ("all" if isinstance(dataset, SourceDataset) else "test")
     pipeline = pipeline_from_args(args)
     pipeline.plan(replace(request, prompt="x"))  # bad settings fail before the first pair, not after a progress bar
+    workers = None
+    if args.workers < 1:
+        raise LGrasp6DError(f"--workers must be at least 1, got {args.workers}")
+    if args.executor not in (None, "local") or args.workers > 1:
+        workers = EvalWorkers(str(resolve_checkpoint(args.checkpoint)), open_scenes, (args.data,),
+                              (("labels", args.labels), ("clouds", args.clouds)), args.executor, args.workers,
+                              args.ray_address, args.evaluator, args.device)
     result = evaluate(pipeline.detector, dataset, split=split, request=request, max_pairs=args.max_pairs,
-                      fine_grained=args.fine_grained, pipeline=pipeline, absent_prompts=args.absent_prompts)
+                      fine_grained=args.fine_grained, pipeline=pipeline, absent_prompts=args.absent_prompts,
+                      workers=workers)
     if args.absent_prompts and pipeline.grounder is None:
         print("lgrasp6d eval: --absent-prompts needs a checkpoint with a grounding matcher (lgrasp6d train-matcher); "
               "this one has none, so nothing is grounded", file=sys.stderr)

@@ -230,6 +230,7 @@ def evaluate(
     on_pair: Callable[[dict[str, Any]], None] | None = None,
     pipeline: Pipeline | None = None,
     absent_prompts: int = 0,
+    workers: EvalWorkers | None = None,
 ) -> EvalResult:
     """Run the detection pipeline per pair (each pair seeded with ``request.seed``) and average raw and delivered metrics.
 
@@ -237,41 +238,25 @@ def evaluate(
     sees it. ``progress=None`` shows a tqdm bar on stderr when it is a terminal; ``on_pair``
     receives each pair's record (scene, object, prompt, delivered metrics, ``"raw"``, ``"grounding"``) as it finishes.
     ``absent_prompts`` K: per evaluated scene, K prompts of other scenes that name none of its objects
-    are grounded (grounding only: what a user is told, not grasps) to measure abstention.
+    are grounded (grounding only: what a user is told, not grasps) to measure abstention. ``workers``: the pairs
+    scored by worker processes or on Ray (:mod:`model.executors`), each loading the same checkpoint and dataset;
+    the results come back in pair order, so the metrics are those of one process.
     """
     request = request or DetectRequest(prompt="-")
     pipeline = pipeline or Pipeline(detector)
     pairs, skipped = eval_pairs(dataset, split, fine_grained=fine_grained, max_pairs=max_pairs)
     delivered, raw = _Means(), _Means()
     records: list[dict[str, Any]] = []
-    cache: tuple[str, np.ndarray, int, dict[int, np.ndarray]] | None = None
-    bar = tqdm(pairs, desc="eval", unit="pair", file=sys.stderr, disable=(None if progress is None else not progress))
+    bar = tqdm(total=len(pairs), desc="eval", unit="pair", file=sys.stderr, disable=(None if progress is None else not progress))
     plan = pipeline.plan(replace(request, prompt="x"))
     npg, form = plan.npg, plan.form
-    for pair in bar:
-        if cache is None or cache[0] != pair.scene_id:
-            prompts = dataset.load_prompts(pair.scene_id) or []
-            pts = dataset.load_points(pair.scene_id)
-            cache = (pair.scene_id, pts, len(prompts), scene_masks(dataset, pair.scene_id, len(prompts), pts.shape[0]))
-        _, points, prompts_n, masks = cache
-        out = pipeline.run(points, replace(request, prompt=pair.prompt))
-        gt = dataset.load_grasps(pair.scene_id, pair.obj)
-        kw = dict(gt=gt, masks=masks, target=pair.obj, n_objects=prompts_n)
-        values = detection_metrics(points, out.poses, out.widths, out.vectors, it_s=out.timings["total"], **kw)
-        r = out.raw_sample
-        raw_values = detection_metrics(points, r.poses, r.widths, r.vectors, it_s=out.raw.total_s, **kw)
-        if out.segment is not None and pair.obj in masks:  # the head's mask of the named object, at p > 0.5
-            values["seg_iou"] = raw_values["seg_iou"] = mask_iou(out.segment > 0.5, masks[pair.obj])
+    for values, raw_values, record in _scored(pipeline, dataset, pairs, request, workers):
         delivered.add(values)
         raw.add(raw_values)
-        record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values, "passed": out.passed,
-                  "raw": raw_values,
-                  "grounding": None if out.grounding is None else present_record(out.grounding, masks.get(pair.obj))}
-        if pair.obj in masks:
-            record["mask_points"] = int(np.count_nonzero(masks[pair.obj]))
         records.append(record)
         if on_pair is not None:
             on_pair(record)
+        bar.update(1)
         if delivered.counts["success_rate"]:
             bar.set_postfix(success=f"{delivered.mean('success_rate'):.3f}", raw=f"{raw.mean('success_rate'):.3f}")
     bar.close()
@@ -287,6 +272,85 @@ def evaluate(
                 "grounding": pipeline.grounder is not None and request.ground, "absent_prompts": absent_prompts}
     return EvalResult(delivered.means(), len(pairs), dict(delivered.counts), skipped, records, raw.means(),
                       delivered.collisions(), raw.collisions(), settings, abstention, absent)
+
+
+@dataclass(frozen=True)
+class EvalWorkers:
+    """Where the pairs are scored and what a worker loads: the checkpoint and the dataset as the command opened them."""
+
+    checkpoint: str
+    open_dataset: Callable[..., Any]  # a module-level function (sent to the workers by name), e.g. the command's opener
+    open_args: tuple = ()
+    open_kwargs: tuple = ()  # (name, value) pairs
+    executor: str | None = None  # model.executors.choose: processes for several workers, else local
+    count: int = 1
+    address: str | None = None
+    evaluator: bool = True
+    device: str | None = "cpu"
+
+
+PAIRS_PER_TASK = 8  # pairs a worker scores per task (consecutive pairs share a scene's cloud and masks)
+
+
+def score_pair(pipeline: Pipeline, dataset: Dataset, pair: EvalPair, request: DetectRequest,
+               cache: dict) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """One pair through the pipeline, scored raw and delivered: ``(delivered metrics, raw metrics, its record)``."""
+    if cache.get("scene") != pair.scene_id:
+        prompts = dataset.load_prompts(pair.scene_id) or []
+        pts = dataset.load_points(pair.scene_id)
+        cache.update(scene=pair.scene_id, points=pts, prompts_n=len(prompts),
+                     masks=scene_masks(dataset, pair.scene_id, len(prompts), pts.shape[0]))
+    points, prompts_n, masks = cache["points"], cache["prompts_n"], cache["masks"]
+    out = pipeline.run(points, replace(request, prompt=pair.prompt))
+    gt = dataset.load_grasps(pair.scene_id, pair.obj)
+    kw = dict(gt=gt, masks=masks, target=pair.obj, n_objects=prompts_n)
+    values = detection_metrics(points, out.poses, out.widths, out.vectors, it_s=out.timings["total"], **kw)
+    r = out.raw_sample
+    raw_values = detection_metrics(points, r.poses, r.widths, r.vectors, it_s=out.raw.total_s, **kw)
+    if out.segment is not None and pair.obj in masks:  # the head's mask of the named object, at p > 0.5
+        values["seg_iou"] = raw_values["seg_iou"] = mask_iou(out.segment > 0.5, masks[pair.obj])
+    record = {"scene": pair.scene_id, "object": pair.obj, "prompt": pair.prompt, **values, "passed": out.passed,
+              "raw": raw_values,
+              "grounding": None if out.grounding is None else present_record(out.grounding, masks.get(pair.obj))}
+    if pair.obj in masks:
+        record["mask_points"] = int(np.count_nonzero(masks[pair.obj]))
+    return values, raw_values, record
+
+
+def _scored(pipeline: Pipeline, dataset: Dataset, pairs: list[EvalPair], request: DetectRequest,
+            workers: EvalWorkers | None):
+    """Each pair's :func:`score_pair`, in pair order: here, or by the workers."""
+    from model.executors import choose, run_ordered
+
+    executor = "local" if workers is None else choose(workers.executor, workers.count)
+    if executor == "local":
+        cache: dict = {}
+        for pair in pairs:
+            yield score_pair(pipeline, dataset, pair, request, cache)
+        return
+    tasks = [(pairs[i:i + PAIRS_PER_TASK], request) for i in range(0, len(pairs), PAIRS_PER_TASK)]
+    for part in run_ordered(tasks, _score_task, init=_init_scorer, init_args=(workers,), executor=executor,
+                            workers=workers.count, address=workers.address):
+        yield from part
+
+
+_SCORER: dict = {}
+
+
+def _init_scorer(workers: EvalWorkers) -> None:
+    """A worker's pipeline and dataset, loaded once, as the command built them."""
+    from model.sampling.default_checkpoint import resolve_checkpoint
+
+    detector = Detector.from_checkpoint(resolve_checkpoint(workers.checkpoint), device=workers.device)
+    if not workers.evaluator:
+        detector.evaluator = None
+    dataset = workers.open_dataset(*workers.open_args, **dict(workers.open_kwargs))
+    _SCORER.update(pipeline=Pipeline(detector), dataset=dataset, cache={})
+
+
+def _score_task(task: tuple[list[EvalPair], DetectRequest]) -> list[tuple[dict, dict, dict]]:
+    pairs, request = task
+    return [score_pair(_SCORER["pipeline"], _SCORER["dataset"], pair, request, _SCORER["cache"]) for pair in pairs]
 
 
 def _absent_records(pipeline: Pipeline, dataset: Dataset, pairs: list[EvalPair], k: int, seed: int) -> list[dict[str, Any]]:

@@ -149,3 +149,32 @@ def test_the_api_and_the_commands_share_one_set_of_bounds(field, inside, outside
         DetectParams(**{**base, field: outside})
     with pytest.raises(InputError):
         request(outside).check_bounds()
+
+
+def _metrics_without_timing(out: dict) -> dict:
+    """The eval JSON less what depends on the clock (IT seconds)."""
+    drop = {"it_s"}
+    return {k: ({kk: vv for kk, vv in v.items() if kk not in drop} if isinstance(v, dict) else v)
+            for k, v in out.items() if k not in drop}
+
+
+def test_eval_on_workers_gives_the_metrics_of_one_process(ckpt, capsys, tmp_path):
+    """``eval --workers 2`` (processes, and Ray where installed): every metric and per-pair record as one process gives."""
+    argv = ["eval", "--checkpoint", str(ckpt), "--data", str(SCENES), "--split", "all", "--n", "4", "--steps", "2",
+            "--max-pairs", "10", "--json"]
+    runs = {"local": argv, "processes": [*argv, "--workers", "2"]}
+    try:
+        import ray  # noqa: F401
+        runs["ray"] = [*argv, "--workers", "2", "--executor", "ray"]
+    except ImportError:
+        pass
+    outs = {}
+    for name, args in runs.items():
+        per_pair = tmp_path / f"{name}.jsonl"
+        assert main([*args, "--per-pair", str(per_pair)]) == 0
+        outs[name] = (_metrics_without_timing(json.loads(capsys.readouterr().out)),
+                      [_metrics_without_timing(json.loads(line)) for line in per_pair.read_text().splitlines()])
+    assert outs["local"][0]["pairs"] == 10
+    for name in runs:
+        assert outs[name] == outs["local"], f"{name} differs from one process"
+    assert "--workers must be at least 1" in _error(capsys, [*argv, "--workers", "0"])
