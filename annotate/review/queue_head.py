@@ -2,7 +2,7 @@
 
 :meth:`annotate.review.review_store.ReviewStore.waiting` with a ``limit`` and no scene comes here: the doubt
 order walks the ``doubts_order`` index (doubt, scene, object, index) and stops at the limit; the scene-by-scene
-order walks ``doubts_scene`` (scene, doubt, ...) band by band (:data:`~annotate.review.review_store.DOUBT_BANDS`).
+order walks ``doubts_scene`` (scene, doubt, ...; made on first use) band by band (:data:`~annotate.review.review_store.DOUBT_BANDS`).
 Unscored grasps follow the scored ones in scene, object, index order. The rows are those the full ordered
 query gives (tested against it).
 """
@@ -27,6 +27,8 @@ class Store(Protocol):
 
     def count(self, sql: str, args: Sequence = ()) -> int: ...
 
+    def scene_index(self) -> None: ...
+
     def waiting(self, scene: str | None = None, obj: int | None = None, limit: int | None = None, *,
                 by: str = "doubt") -> list[Any]: ...
 
@@ -49,6 +51,7 @@ def by_doubt(store: Store, limit: int, offset: int = 0) -> list[Any]:
 
 def by_scene(store: Store, limit: int) -> list[Any]:
     """The first ``limit`` waiting grasps in the scene-by-scene order, band by band along the (scene, doubt) index."""
+    store.scene_index()
     out: list[Any] = []
     bounds = (2.0, *DOUBT_BANDS, 0.0)
     for hi, lo in zip(bounds, bounds[1:]):

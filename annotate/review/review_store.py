@@ -59,7 +59,6 @@ CREATE TABLE IF NOT EXISTS doubts (
     FOREIGN KEY (scene, obj, idx) REFERENCES grasps (scene, obj, idx) ON DELETE CASCADE
 );
 CREATE INDEX IF NOT EXISTS doubts_order ON doubts (doubt DESC, scene, obj, idx);
-CREATE INDEX IF NOT EXISTS doubts_scene ON doubts (scene, doubt DESC, obj, idx);
 CREATE TABLE IF NOT EXISTS decisions (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     scene TEXT NOT NULL, obj INTEGER NOT NULL, idx INTEGER NOT NULL,
@@ -250,8 +249,7 @@ class ReviewStore:
     _FROM = "FROM grasps g LEFT JOIN doubts q ON q.scene = g.scene AND q.obj = g.obj AND q.idx = g.idx"
     assert _FROM in _SELECT
 
-    # the query parts a companion reader (annotate.review.queue_head) builds on
-    SELECT, FROM = _SELECT, _FROM
+    SELECT, FROM = _SELECT, _FROM  # the query parts a companion reader (annotate.review.queue_head) builds on
 
     def query(self, sql: str, args: Sequence = ()) -> list[GraspReview]:
         """Rows of a query built on :attr:`SELECT` as grasps."""
@@ -259,6 +257,10 @@ class ReviewStore:
 
     def count(self, sql: str, args: Sequence = ()) -> int:
         return int(self._con().execute(sql, args).fetchone()[0])
+
+    def scene_index(self) -> None:
+        """The (scene, doubt) index of the scene-by-scene order, made when first asked for (imports do not pay for it)."""
+        self._con().execute("CREATE INDEX IF NOT EXISTS doubts_scene ON doubts (scene, doubt DESC, obj, idx)")
 
     @staticmethod
     def _row(r: tuple) -> GraspReview:
