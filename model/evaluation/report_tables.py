@@ -11,12 +11,12 @@ the seed-to-seed spread.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 from model.sampling.detector import Detector
 from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_STEPS, DEFAULT_W
-from model.evaluation.evaluate import evaluate
+from model.evaluation.evaluate import EvalWorkers, evaluate
 from model.io.ga6d_io import Dataset
 from model.sampling.guidance import FORMS, GuidanceForm, guidance_form
 from model.sampling.pipeline import Pipeline
@@ -100,8 +100,12 @@ def run_all(
     max_pairs: int | None = None,
     only: set[str] | None = None,
     on_result: Callable[[Run, dict], None] | None = None,
+    workers: EvalWorkers | None = None,
 ) -> list[tuple[Run, dict]]:
-    """Evaluate each configuration; ``on_result`` sees each as it finishes (long runs print as they go)."""
+    """Evaluate each configuration; ``on_result`` sees each as it finishes (long runs print as they go).
+
+    ``workers``: each configuration's pairs scored by worker processes or on Ray (:func:`evaluate`); the tables are
+    those of one process."""
     results = []
     with_evaluator = Pipeline(detector)
     plain = Pipeline(copy.copy(detector))
@@ -112,6 +116,7 @@ def run_all(
         res = evaluate(
             detector, dataset, split=split, request=run.request(), max_pairs=max_pairs, fine_grained=run.fine_grained,
             progress=False, pipeline=with_evaluator if run.evaluator else plain,
+            workers=None if workers is None else replace(workers, evaluator=run.evaluator),
         ).to_dict()
         results.append((run, res))
         if on_result:

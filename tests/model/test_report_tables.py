@@ -43,3 +43,21 @@ def test_cli_writes_markdown_and_json(tmp_path, capsys):
     assert main(["tables", "--checkpoint", str(ckpt), "--data", str(SCENES), "--max-pairs", "1", "--only", "main", "--out", str(out)]) == 0
     assert "### Main table" in out.read_text() and out.with_suffix(".json").is_file()
     assert "without NPG" in capsys.readouterr().out
+
+
+def test_tables_on_workers_equal_one_process(tmp_path, capsys):
+    import json
+
+    ckpt = save_checkpoint(tmp_path / "c.pt", LGrasp6DNet(384).state_dict(),
+                           {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}, "minilm")
+    base = ["tables", "--checkpoint", str(ckpt), "--data", str(SCENES), "--max-pairs", "2", "--only", "main"]
+    runs = {}
+    for name, extra in (("local", []), ("processes", ["--workers", "2"])):
+        out = tmp_path / f"{name}.md"
+        assert main([*base, *extra, "--out", str(out)]) == 0
+        rows = json.loads(out.with_suffix(".json").read_text())
+        runs[name] = [{k: v for k, v in r.items() if k != "it_s"} | {"raw": {k: v for k, v in r["raw"].items() if k != "it_s"}}
+                      for r in rows]
+    capsys.readouterr()
+    assert runs["processes"] == runs["local"] and len(runs["local"]) == 3
+    assert main([*base, "--workers", "0"]) == 2
