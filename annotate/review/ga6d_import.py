@@ -248,7 +248,7 @@ def import_dataset(root: str | Path, store: ReviewStore, *, clouds: str | Path |
         from model.sampling.default_checkpoint import resolve_checkpoint
 
         checkpoint = str(resolve_checkpoint(checkpoint))  # a missing model is the caller's error, before any work
-    if store.totals()["auto_ok"] + store.totals()["auto_rejected"] and not store.count(
+    if store.progress()["total"] and not store.count(
             f"SELECT COUNT(*) FROM meta WHERE key LIKE '{META_PREFIX}%'"):
         raise ReviewError(f"{store.path} holds grasps that no dataset import wrote (lifted by `lgrasp6d lift`?); "
                           "import into a store of its own (--store)")
