@@ -1,20 +1,24 @@
 """``lgrasp6d lift``: a Grasp-Anything 2D folder + depth maps -> a Grasp-Anything-6D folder and a review store.
 
-Per scene: read the 2D files, lift (:mod:`annotate.lift.lift`), filter (:mod:`annotate.lift.grasp_filters`),
-then write the masks, the passing grasps, the prompts, every lifted grasp and its doubt
-(:mod:`annotate.doubt.scene_doubt`; the model's opinion in the parent process, one model) into the review store,
-and the point cloud *last*: a scene whose ``pc/`` file exists and whose grasps have doubt scores
+Per scene: read the 2D files, lift (:mod:`annotate.lift.lift`), filter (:mod:`annotate.lift.grasp_filters`) and
+score every lifted grasp's doubt (:mod:`annotate.doubt.scene_doubt`, with the model's opinion when a checkpoint is
+given); then this process writes the masks, the passing grasps, the prompts, every lifted grasp and its doubt into
+the review store, and the point cloud *last*: a scene whose ``pc/`` file exists and whose grasps have doubt scores
 is finished, so a re-run skips it (resumable), a killed run redoes only the scene it was in, and a
-re-run over a store lifted before doubts existed scores its scenes (decisions are kept). Workers lift in parallel; the
-parent process is the only writer. ``shard=(i, n)`` keeps the scenes whose sorted position is
-``i`` modulo ``n``, so ``n`` machines split one dataset without talking to each other.
+re-run over a store lifted before doubts existed scores its scenes (decisions are kept).
+
+The lifting and scoring run in tasks of a few scenes on an executor (:mod:`model.executors`: here, worker
+processes, or Ray actors across machines), each worker loading the model once; the results come back in scene order
+and this process alone writes, so the files and the store are the same for any number of workers.
+``shard=(i, n)`` keeps the scenes whose sorted position is ``i`` modulo ``n``, for machines that split one dataset
+by hand without a cluster.
 """
 
 from __future__ import annotations
 
 import os
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,14 +29,17 @@ from tqdm import tqdm
 from annotate.lift.ga2d_io import GA2DDataset
 from annotate.lift.grasp_filters import filter_scene
 from annotate.lift.lift import LiftedScene, lift_geometry
-from annotate.doubt.model_opinion import ModelOpinion
+from annotate.doubt.doubt import Doubt
+from annotate.doubt.model_opinion import OpinionSource
 from annotate.review.review_store import ReviewStore, default_store_path
 from annotate.doubt.scene_doubt import score_scene
+from model.executors import choose, run_ordered
 from model.io import ga6d_io
 from model.errors import DatasetError, InputError, LGrasp6DError
 from model.io.npy import loads_npy
 
 MAX_DEPTH_BYTES = 64 * 1024 * 1024
+SCENES_PER_TASK = 2  # scenes a worker lifts per task (about 1 s without the model's opinion, 5 s with it)
 
 
 @dataclass
@@ -98,9 +105,8 @@ def _lift_one(src: str, depth_dir: str, scene_id: str) -> LiftedScene:
     return filter_scene(lift_geometry(scene_id, scene.image, depth, scene.masks, scene.rects, prompts))
 
 
-def _write(out: Path, store: ReviewStore, lifted: LiftedScene, opinion: ModelOpinion | None = None) -> Counter:
+def _write(out: Path, store: ReviewStore, lifted: LiftedScene, doubts: dict[int, list[Doubt]]) -> Counter:
     reasons: Counter = Counter()
-    doubts = score_scene(lifted, opinion)
     for i, mask in lifted.masks.items():
         ga6d_io.write_mask(out, lifted.id, i, mask)
     for i, obj in lifted.objects.items():
@@ -123,11 +129,15 @@ def lift_dataset(
     workers: int = 1,
     shard: tuple[int, int] = (0, 1),
     progress: bool = True,
-    opinion: ModelOpinion | None = None,
+    opinion: OpinionSource | None = None,
+    executor: str | None = None,
+    address: str | None = None,
 ) -> LiftReport:
     """Lift every (shard's) scene of ``src`` into ``out``; see the module docstring.
 
-    ``opinion``: the detector whose evaluator and samples join the doubt score (None: the cloud's parts only).
+    ``opinion``: the detector whose evaluator and samples join the doubt score, loaded once by each worker (None:
+    the cloud's parts only). ``executor`` (local, processes, ray; default processes for several ``workers``) and
+    ``address`` (a running Ray cluster) say where the scenes are lifted.
     """
     src, out = Path(src), Path(out)
     dataset = GA2DDataset(src)
@@ -138,7 +148,8 @@ def lift_dataset(
             "(16-bit millimetres) per image; no depth model is run unless you provide one"
         )
     if workers < 1:
-        raise InputError("--workers must be at least 1")
+        raise InputError(f"--workers must be at least 1, got {workers}")
+    executor = choose(executor, workers)
     ids = [s for k, s in enumerate(dataset.scene_ids()) if k % shard[1] == shard[0]]
     out.mkdir(parents=True, exist_ok=True)
     store = ReviewStore(store_path or default_store_path(out), create=True)
@@ -147,35 +158,44 @@ def lift_dataset(
     todo = []
     for sid in ids:
         ((report.skipped if (out / "pc" / f"{sid}.npy").is_file() and sid in done else todo)).append(sid)
+    tasks = [todo[i:i + SCENES_PER_TASK] for i in range(0, len(todo), SCENES_PER_TASK)]
     bar = tqdm(total=len(todo), desc="lifting", unit="scene", disable=not progress)
     try:
-        if workers == 1:
-            results = ((sid, _safe(str(src), str(depth), sid)) for sid in todo)
-            _collect(results, out, store, report, bar, opinion)
-        else:
-            with ProcessPoolExecutor(workers) as pool:
-                futures = {sid: pool.submit(_safe, str(src), str(depth), sid) for sid in todo}
-                _collect(((sid, f.result()) for sid, f in futures.items()), out, store, report, bar, opinion)
+        for part in run_ordered(tasks, _lift_task, init=_init_lifter, init_args=(str(src), str(depth), opinion),
+                                executor=executor, workers=workers, address=address):
+            for sid, result in part:
+                if isinstance(result, str):
+                    report.failed.append((sid, result))
+                else:
+                    report.reasons.update(_write(out, store, *result))
+                    report.lifted.append(sid)
+                bar.update(1)
     finally:
         bar.close()
         store.close()
+        _LIFTER.clear()
     return report
 
 
-def _safe(src: str, depth: str, sid: str) -> LiftedScene | str:
-    """A worker's result: the lifted scene, or the reason it failed (one bad scene never stops the run)."""
-    try:
-        return _lift_one(src, depth, sid)
-    except LGrasp6DError as exc:
-        return str(exc)
+_LIFTER: dict = {}
 
 
-def _collect(results, out: Path, store: ReviewStore, report: LiftReport, bar, opinion: ModelOpinion | None) -> None:
-    for sid, result in results:
-        if isinstance(result, str):
-            report.failed.append((sid, result))
-        else:
-            report.reasons.update(_write(out, store, result, opinion))
-            report.lifted.append(sid)
-        bar.update(1)
+def _init_lifter(src: str, depth: str, opinion: OpinionSource | None) -> None:
+    """A worker's state, made once: the folders, and the model when its opinion is asked for."""
+    _LIFTER.update(src=src, depth=depth, opinion=None if opinion is None else opinion.load())
 
+
+def _lift_task(sids: Sequence[str]) -> list[tuple[str, tuple[LiftedScene, dict[int, list[Doubt]]] | str]]:
+    """A few scenes lifted and scored: each the lifted scene and its doubts, or the reason it failed (one bad
+    scene never stops the run). numpy on one thread, as one worker a core."""
+    from threadpoolctl import threadpool_limits
+
+    out = []
+    with threadpool_limits(1):  # the caller's own limits come back after the task (the local executor runs here)
+        for sid in sids:
+            try:
+                lifted = _lift_one(_LIFTER["src"], _LIFTER["depth"], sid)
+                out.append((sid, (lifted, score_scene(lifted, _LIFTER["opinion"]))))
+            except LGrasp6DError as exc:
+                out.append((sid, str(exc)))
+    return out

@@ -1,10 +1,15 @@
-"""Dataset jobs on each executor: ``review --init`` scenes per second, in this process, in worker processes and on Ray.
+"""Dataset jobs on each executor: scenes per second, in this process, in worker processes and on Ray.
 
-Run: ``python -m benchmarks.bench_executors [--data GA6D_DIR] [--scenes 120]``. Without ``--data``, a ga6d-style
-set is made (synth seed 105). Each run imports the set into a fresh store without the model's opinion
-(cloud-only doubts), 1 and 2 workers per executor; the baseline, same run, is the local executor (one
-process). Every store is checked to hold the same rows as the baseline's (identical results for any
-executor and number of workers). Ray starts a local cluster for its runs (its start-up is timed apart).
+Run: ``python -m benchmarks.bench_executors [--job import|lift] [--data DIR] [--scenes N]``.
+
+* ``--job import`` (default): ``review --init`` of a ga6d-style set (synth seed 105 without ``--data``) into a fresh
+  store without the model's opinion (cloud-only doubts).
+* ``--job lift``: ``lgrasp6d lift`` of a Grasp-Anything 2D set (synth seed 11 with the 2D layout without ``--data``)
+  with the shipped checkpoint's opinion in the doubts (``--no-model`` leaves it out): each worker loads the model.
+
+1 and 2 workers per executor; the baseline, same run, is the local executor (one process). Every result is checked
+to be the baseline's (the same store rows, and for a lift the same files): identical results for any executor and
+number of workers. Ray starts a local cluster for its runs (its start-up is timed apart).
 The last lines put one pass over Grasp-Anything-6D's ~1 M scenes on N workers on paper, from the measured
 per-worker rate.
 """
@@ -17,9 +22,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from annotate.doubt.model_opinion import OpinionSource
+from annotate.lift_job import lift_dataset
 from annotate.review.ga6d_import import import_dataset
 from annotate.review.review_store import ReviewStore
 from annotate.synth.synth import synthesize
+from model.sampling.default_checkpoint import resolve_checkpoint
 
 GA6D_SCENES = 1_000_000
 
@@ -28,11 +36,30 @@ def rows(store: ReviewStore) -> list:
     return [(g.scene, g.obj, g.idx, g.doubt, g.pose.tobytes()) for g in store.grasps()]
 
 
+def run_import(data: Path, out: Path, executor: str, workers: int) -> tuple[int, object]:
+    """``review --init`` into a fresh store: (scenes, what must be the same for any executor)."""
+    store = ReviewStore(out.with_suffix(".sqlite"), create=True)
+    report = import_dataset(data, store, workers=workers, executor=executor)
+    return report.scenes, rows(store)
+
+
+def run_lift(data: Path, out: Path, executor: str, workers: int, opinion: OpinionSource | None) -> tuple[int, object]:
+    """``lgrasp6d lift`` into a fresh folder: (scenes, its files' bytes and its store's rows)."""
+    report = lift_dataset(data, out, workers=workers, executor=executor, progress=False, opinion=opinion)
+    files = {str(f.relative_to(out)): f.read_bytes() for f in sorted(out.rglob("*.npy"))}
+    return len(report.lifted), (files, rows(ReviewStore(out / "review.sqlite")))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--data", help="a Grasp-Anything-6D folder (default: a ga6d-style set made here)")
-    p.add_argument("--scenes", type=int, default=120)
+    p.add_argument("--job", choices=("import", "lift"), default="import")
+    p.add_argument("--data", help="a Grasp-Anything-6D folder for import, a Grasp-Anything 2D one with depth for lift "
+                   "(default: a synthetic set made here)")
+    p.add_argument("--scenes", type=int, help="scenes of the synthetic set (default 120 for import, 12 for lift)")
+    p.add_argument("--no-model", action="store_true", help="lift without the model's opinion in the doubts")
     args = p.parse_args(argv)
+    scenes = args.scenes or (120 if args.job == "import" else 12)
+    opinion = None if args.job == "import" or args.no_model else OpinionSource(str(resolve_checkpoint(None)), "cpu")
     runs = [("local", 1), ("processes", 1), ("processes", 2), ("ray", 1), ("ray", 2)]
     try:
         import ray
@@ -42,8 +69,10 @@ def main(argv: list[str] | None = None) -> int:
         print('no Ray here (pip install -e ".[ray]"): its rows are left out', file=sys.stderr)
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(args.data) if args.data else Path(tmp) / "set"
-        if not args.data:
-            synthesize(data, args.scenes, 105, workers=2, progress=False, style="ga6d")
+        if not args.data and args.job == "import":
+            synthesize(data, scenes, 105, workers=2, progress=False, style="ga6d")
+        elif not args.data:
+            synthesize(data, scenes, 11, workers=2, progress=False, with_2d=True)
         results, base = {}, None
         for executor, workers in runs:
             started = 0.0
@@ -51,18 +80,21 @@ def main(argv: list[str] | None = None) -> int:
                 t = time.perf_counter()
                 ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
                 started = time.perf_counter() - t
-            store = ReviewStore(Path(tmp) / f"{executor}-{workers}.sqlite", create=True)
+            out = Path(tmp) / f"{executor}-{workers}"
             t = time.perf_counter()
-            report = import_dataset(data, store, workers=workers, executor=executor)
+            n, result = (run_import(data, out, executor, workers) if args.job == "import"
+                         else run_lift(data, out, executor, workers, opinion))
             took = time.perf_counter() - t
-            same = None if base is None else rows(store) == base
+            same = None if base is None else result == base
             if base is None:
-                base = rows(store)
-            results[(executor, workers)] = (report.scenes / took, took, same, started)
+                base = result
+            results[(executor, workers)] = (n / took, took, same, started)
         if ray is not None and ray.is_initialized():
             ray.shutdown()
     b = results[("local", 1)][0]
-    print(f"\nreview --init (cloud-only doubts), {report.scenes} scenes, 2 cores\n")
+    what = ("review --init (cloud-only doubts)" if args.job == "import"
+            else f"lift ({'cloud-only doubts' if opinion is None else 'doubts with the model opinion'})")
+    print(f"\n{what}, {n} scenes, 2 cores\n")
     print("| executor | workers | scenes/s | seconds | ratio to local | same rows as local |")
     print("|---|---|---|---|---|---|")
     for (executor, workers), (rate, took, same, started) in results.items():
@@ -71,8 +103,10 @@ def main(argv: list[str] | None = None) -> int:
     if ("ray", 2) in results and ("processes", 2) in results:
         overhead = results[("processes", 2)][0] / results[("ray", 2)][0] - 1
         print(f"\nRay's overhead against processes at 2 workers: {100 * overhead:+.1f} %")
-    per_worker = max(rate / w for (_, w), (rate, *_) in results.items())
-    print(f"\nOn paper, one pass over {GA6D_SCENES:,} scenes at {per_worker:.1f} scenes/s a worker (this machine's best):")
+    pools = {k: v for k, v in results.items() if k[0] != "local"} or results  # local takes every core: not one worker
+    per_worker = max(rate / w for (_, w), (rate, *_) in pools.items())
+    print(f"\nOn paper, one pass over {GA6D_SCENES:,} scenes at {per_worker:.2f} scenes/s a worker (this machine's best "
+          "worker rate):")
     for n in (2, 16, 64, 256):
         print(f"  {n} workers: {GA6D_SCENES / (per_worker * n) / 3600:.1f} h")
     return 0

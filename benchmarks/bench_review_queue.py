@@ -29,12 +29,12 @@ import numpy as np
 from annotate.doubt import doubt
 from annotate.synth.label_noise import KINDS, read_truth
 from annotate.lift_job import lift_dataset
-from annotate.doubt.model_opinion import ModelOpinion
+from annotate.doubt.model_opinion import OpinionSource
 from annotate.review.queue_measure import measure_orders, simulate_review
 from annotate.review.review_store import AUTO_OK, ReviewStore
 from annotate.synth.synth import synthesize
-from model.sampling.default_checkpoint import load_detector
-from model.sampling.pipeline import Pipeline
+from model.errors import LGrasp6DError
+from model.sampling.default_checkpoint import resolve_checkpoint
 
 
 def make_set(root: Path, seed: int, scenes: int, noise: float, workers: int, opinion) -> tuple[ReviewStore, list, dict]:
@@ -44,7 +44,7 @@ def make_set(root: Path, seed: int, scenes: int, noise: float, workers: int, opi
     if not (src / "label_noise.json").is_file():  # a --work folder keeps the synthetic set between runs
         synthesize(src, scenes, seed, workers=workers, with_2d=True, progress=False, label_noise=noise)
     t1 = time.perf_counter()
-    lift_dataset(src, out, progress=False, opinion=opinion)
+    lift_dataset(src, out, progress=False, opinion=opinion, workers=workers)
     t2 = time.perf_counter()
     return ReviewStore(out / "review.sqlite"), read_truth(src), {"synth_s": t1 - t0, "lift_s": t2 - t1}
 
@@ -92,11 +92,10 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--fit-seed must differ from --seed: the measured set is never fitted on")
     opinion = None
     if not args.no_model:
-        detector, why = load_detector(args.checkpoint, "cpu")
-        if detector is None:
+        try:
+            opinion = OpinionSource(str(resolve_checkpoint(args.checkpoint)), "cpu")
+        except LGrasp6DError as why:
             print(f"no model opinion: {why}", file=sys.stderr)
-        else:
-            opinion = ModelOpinion(Pipeline(detector))
     report: dict = {"seed": args.seed, "scenes": args.scenes, "noise": args.noise, "model": opinion is not None}
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.work or tmp)

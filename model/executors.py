@@ -12,7 +12,9 @@ store or the metrics, in order, and the bytes are those of a single process:
   its task: the task is given to a fresh actor, up to ``retries`` times, and no result is taken twice.
 
 At most ``in_flight`` tasks per worker are out at once, so finished results never pile up ahead of
-the caller. Ray is optional (``pip install "lgrasp6d[ray]"``); asking for it without it installed is
+the caller. :class:`WorkerPool` keeps the workers for several lists of tasks (``tables``: every configuration on
+one set of workers, each loading the model once). A worker whose ``init`` fails with a user's error (a missing
+checkpoint) hands that error back with each task, so the caller reports it as it would here. Ray is optional (``pip install "lgrasp6d[ray]"``); asking for it without it installed is
 a clear error.
 """
 
@@ -25,7 +27,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-from model.errors import InputError
+from model.errors import InputError, LGrasp6DError
 
 EXECUTORS = ("local", "processes", "ray")
 IN_FLIGHT = 3  # tasks per worker submitted ahead of the caller
@@ -53,32 +55,128 @@ def run_ordered(tasks: Sequence[Any], work: Callable[[Any], Any], *, init: Calla
         raise InputError(f"--workers must be at least 1, got {workers}")
     if not tasks:
         return iter(())
-    if executor == "local":
-        return _local(tasks, work, init, init_args)
-    if executor == "processes":
-        return _processes(tasks, work, init, init_args, workers, in_flight)
-    if executor == "ray":
-        return _ray(tasks, work, init, init_args, workers, address, retries, in_flight)
-    raise InputError(f"--executor must be one of {', '.join(EXECUTORS)}, not {executor!r}")
+    return _once(WorkerPool(init, init_args, executor=executor, workers=workers, address=address, retries=retries,
+                            in_flight=in_flight), tasks, work)
 
 
-def _local(tasks, work, init, init_args) -> Iterator[Any]:
-    if init is not None:
-        init(*init_args)
-    for task in tasks:
-        yield work(task)
+def _once(pool: WorkerPool, tasks: Sequence[Any], work: Callable[[Any], Any]) -> Iterator[Any]:
+    with pool:
+        yield from pool.map(tasks, work)
 
 
-def _processes(tasks, work, init, init_args, workers: int, in_flight: int) -> Iterator[Any]:
+class WorkerPool:
+    """Workers whose state is made once and kept for several lists of tasks (a job of many evaluations).
+
+    ``with WorkerPool(init, args, executor=..., workers=K) as pool: pool.map(tasks, work)`` yields each task's
+    result in task order, as :func:`run_ordered` does; the workers (processes, Ray actors, or this process's
+    state) are started on entry and stopped on exit, not once per list.
+    """
+
+    def __init__(self, init: Callable[..., None] | None = None, init_args: tuple = (), *, executor: str = "local",
+                 workers: int = 1, address: str | None = None, retries: int = RETRIES, in_flight: int = IN_FLIGHT) -> None:
+        if workers < 1:
+            raise InputError(f"--workers must be at least 1, got {workers}")
+        if executor not in EXECUTORS:
+            raise InputError(f"--executor must be one of {', '.join(EXECUTORS)}, not {executor!r}")
+        self.init, self.init_args, self.executor, self.workers = init, init_args, executor, workers
+        self.address, self.retries, self.in_flight = address, retries, in_flight
+        self._pool: ProcessPoolExecutor | None = None
+        self._ray: Any = None
+        self._ray_started = False
+        self._actors: list = []
+        self._remote: Any = None
+
+    def __enter__(self) -> WorkerPool:
+        try:
+            if self.executor == "local":
+                if self.init is not None:
+                    self.init(*self.init_args)
+            elif self.executor == "processes":
+                self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=_guarded_init,
+                                                 initargs=(self.init, self.init_args))
+            else:
+                self._start_ray()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the workers (a Ray cluster this pool started is shut down; one named by ``address`` is left running)."""
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+        if self._ray is not None:
+            self._actors.clear()
+            if self._ray_started:
+                self._ray.shutdown()
+            self._ray, self._ray_started = None, False
+
+    def map(self, tasks: Sequence[Any], work: Callable[[Any], Any]) -> Iterator[Any]:
+        """``work(task)`` for each task, results in task order, at most ``in_flight`` tasks a worker ahead."""
+        if self.executor == "local":
+            return (work(task) for task in tasks)
+        if self.executor == "processes":
+            if self._pool is None:
+                raise RuntimeError("WorkerPool.map outside its with block")
+            return _submit_ordered(self._pool, tasks, work, self.in_flight * self.workers)
+        if self._ray is None:
+            raise RuntimeError("WorkerPool.map outside its with block")
+        return _dispatch(self._ray, self._remote, self._actors, tasks, work, self.init, self.init_args, self.retries,
+                         self.in_flight)
+
+    def _start_ray(self) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise InputError('--executor ray needs Ray: pip install "lgrasp6d[ray]"') from None
+        if not ray.is_initialized():
+            if self.address:
+                ray.init(address=self.address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
+            self._ray_started = True
+        self._ray = ray
+        self._remote = ray.remote(num_cpus=1, max_restarts=0)(_Actor)
+        self._actors = [self._remote.remote(self.init, self.init_args) for _ in range(self.workers)]
+
+
+def _submit_ordered(pool: ProcessPoolExecutor, tasks: Sequence[Any], work: Callable[[Any], Any], ahead: int) -> Iterator[Any]:
     todo = iter(tasks)
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=init, initargs=init_args) as pool:
-        window = deque(pool.submit(work, t) for t in itertools.islice(todo, in_flight * workers))
-        while window:
-            result = window.popleft().result()
-            nxt = next(todo, _END)
-            if nxt is not _END:
-                window.append(pool.submit(work, nxt))
-            yield result
+    window = deque(pool.submit(_call, work, t) for t in itertools.islice(todo, ahead))
+    while window:
+        result = window.popleft().result()
+        nxt = next(todo, _END)
+        if nxt is not _END:
+            window.append(pool.submit(_call, work, nxt))
+        yield result
+
+
+_INIT_FAILED: list[LGrasp6DError] = []  # in a worker: why its state could not be made (a missing checkpoint, a bad dataset)
+
+
+def _guarded_init(init: Callable[..., None] | None, init_args: tuple) -> None:
+    """A worker's ``init``, after the worker thread policy (one torch thread a worker); a user's error is kept and
+    raised by its tasks, so the caller sees it, not a broken pool."""
+    from model.threads import apply_worker_policy
+
+    apply_worker_policy()
+    _INIT_FAILED.clear()
+    if init is None:
+        return
+    try:
+        init(*init_args)
+    except LGrasp6DError as exc:
+        _INIT_FAILED.append(exc)
+
+
+def _call(work: Callable[[Any], Any], task: Any) -> Any:
+    if _INIT_FAILED:
+        raise _INIT_FAILED[0]
+    return work(task)
 
 
 _END = object()
@@ -88,37 +186,15 @@ class _Actor:
     """A Ray worker: its state made once by ``init``, then one task at a time."""
 
     def __init__(self, init: Callable[..., None] | None, init_args: tuple) -> None:
-        if init is not None:
-            init(*init_args)
+        _guarded_init(init, init_args)
 
     def run(self, work: Callable[[Any], Any], task: Any) -> Any:
-        return work(task)
+        return _call(work, task)
 
     def pid(self) -> int:
         import os
 
         return os.getpid()
-
-
-def _ray(tasks, work, init, init_args, workers: int, address: str | None, retries: int, in_flight: int) -> Iterator[Any]:
-    try:
-        import ray
-    except ImportError:
-        raise InputError('--executor ray needs Ray: pip install "lgrasp6d[ray]"') from None
-    started = False
-    if not ray.is_initialized():
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1, max_restarts=0)(_Actor)
-        actors = [remote.remote(init, init_args) for _ in range(workers)]
-        yield from _dispatch(ray, remote, actors, tasks, work, init, init_args, retries, in_flight)
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def _dispatch(ray, remote, actors: list, tasks, work, init, init_args, retries: int, in_flight: int) -> Iterator[Any]:

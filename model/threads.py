@@ -19,13 +19,17 @@ Measured on 2 cores (the pipeline on the demo scenes, medians; the table is in d
 
 Override: ``LGRASP6D_THREADS=N`` fixes torch's thread count (``auto``, the default, follows the
 load); under ``auto`` a set ``OMP_NUM_THREADS`` is the most torch is given (parallel evaluations
-started with ``OMP_NUM_THREADS=1`` stay on one thread each). Where ``/proc/stat``
-is missing (not Linux) the policy uses every core, as torch does.
+started with ``OMP_NUM_THREADS=1`` stay on one thread each). A worker of a dataset job's pool
+(:func:`apply_worker_policy`) runs torch on one thread: the workers split the cores. Where ``/proc/stat``
+is missing (not Linux) the policy uses every core, as torch does. :func:`fixed_threads` pins a block's
+count for figures that must not depend on the load (a prompt's embedding, the doubt scores a lift stores).
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 import sys
 import threading
 import time
@@ -147,6 +151,20 @@ def use_threads() -> int:
     return n
 
 
+@contextmanager
+def fixed_threads(n: int = 1) -> Iterator[None]:
+    """Torch on ``n`` threads inside the block, whatever the load: for figures that must not depend on the machine
+    (a float reduction split over more threads rounds differently), e.g. the doubt scores a lift stores."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 _INTEROP_SET = False
 
 
@@ -183,3 +201,11 @@ def apply_process_policy() -> None:
     if "torch" in sys.modules:  # else the first detection sets it (use_threads), torch is not imported for it
         _one_interop(sys.modules["torch"])
     _MONITOR.start()
+
+
+def apply_worker_policy() -> None:
+    """What a worker of a job's pool (:mod:`model.executors`) sets at start: torch on one thread whatever the load, and
+    the process policy. K workers split the cores between them; a worker that also took the cores it saw free would
+    crowd the others (two workers at two threads each on two cores ran a lift slower than one worker)."""
+    os.environ[ENV] = "1"
+    apply_process_policy()

@@ -132,11 +132,36 @@ def first_round_never_shown() -> None:
     candidates.sample_rounds = lambda plan: [(0, plan.samples)]
 
 
+def prompts_encoded_in_batches() -> None:
+    """MiniLM embeds a list of prompts as one padded batch, on the caller's threads (a row depends on its batch)."""
+    from model.network.text_encoder import MiniLMEncoder
+
+    def batched(self, prompts):
+        return self._model.encode(prompts, batch_size=64, convert_to_tensor=True, show_progress_bar=False,
+                                  normalize_embeddings=True)
+    MiniLMEncoder._encode = batched
+
+
+def tables_pool_per_configuration() -> None:
+    """``tables`` on workers starts a fresh set of workers (each loading the model) for every configuration."""
+    from model.evaluation import report_tables
+
+    real = report_tables.evaluate
+
+    def own_pool(*args, pool=None, **kwargs):
+        if pool is None:
+            return real(*args, **kwargs)
+        with pool.init_args[0].pool() as fresh:  # the EvalWorkers the job's pool was made from
+            return real(*args, pool=fresh, **kwargs)
+    report_tables.evaluate = own_pool
+
+
 BREAKAGES = {f.__name__: f for f in (review_queue_divides_by_zero, accept_rest_never, grasp_success_never,
                                       simulated_review_never_accepts, ga6d_io_without_errstate, select_in_rect_flips_v,
                                       label_panel_imports_annotate_panel, target_rate_negative, fingers_never_hit,
                                       threads_ignore_load, queue_head_drops_unscored, import_forgets_export_decisions,
-                                      first_round_never_shown)}
+                                      first_round_never_shown, prompts_encoded_in_batches,
+                                      tables_pool_per_configuration)}
 
 
 def pytest_configure(config) -> None:

@@ -74,12 +74,15 @@ def release_memory_after_each_module():
         _TRIM(0)
 
 
-@pytest.fixture(autouse=True)
-def text_cache(tmp_path_factory, monkeypatch):
-    """Prompt embeddings go to a per-session temp cache, never to the user's ~/.cache."""
+@pytest.fixture(autouse=True, scope="session")
+def text_cache(tmp_path_factory):
+    """Prompt embeddings go to a per-session temp cache, never to the user's ~/.cache (session-wide, so the module
+    and session fixtures that run the model, and the worker processes they start, use it too)."""
     from model.network.text_encoder import CACHE_ENV
 
-    monkeypatch.setenv(CACHE_ENV, str(tmp_path_factory.getbasetemp() / "text-cache"))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(CACHE_ENV, str(tmp_path_factory.getbasetemp() / "text-cache"))
+        yield
 
 
 @pytest.fixture(scope="session")

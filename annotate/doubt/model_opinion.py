@@ -13,14 +13,30 @@ Both run through the one detection pipeline (:class:`model.sampling.pipeline.Pip
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from annotate.doubt.doubt_features import grasp_distance
 from model.sampling.pipeline import Pipeline
 from model.sampling.plan import DetectRequest
+from model.threads import fixed_threads
 
 OPINION_SAMPLES = 64  # delivered grasps per prompt the lifted ones are compared with
 FAR = 20.0  # grasp-distance units reported when the model delivers nothing
+
+
+@dataclass(frozen=True)
+class OpinionSource:
+    """Where a worker loads the detector whose opinion it gives: a checkpoint file and a torch device."""
+
+    checkpoint: str
+    device: str | None = None
+
+    def load(self) -> ModelOpinion:
+        from model.sampling.detector import Detector
+
+        return ModelOpinion(Pipeline(Detector.from_checkpoint(self.checkpoint, device=self.device)))
 
 
 class ModelOpinion:
@@ -47,5 +63,7 @@ class ModelOpinion:
         scene = self.pipeline.scenes.get(detector, pts, self.seed)
         text = detector.encode_text([prompt.strip()])[0]
         xyz = np.asarray(points, np.float64)
-        probs = evaluator.predict(scene.context, text, xyz[:, :3], xyz[:, 3:6], np.asarray(poses, float), np.asarray(widths, float))
+        with fixed_threads(1):  # the same probabilities whatever the load or the number of workers lifting
+            probs = evaluator.predict(scene.context, text, xyz[:, :3], xyz[:, 3:6], np.asarray(poses, float),
+                                      np.asarray(widths, float))
         return {"evaluator": probs, "agreement": agreement}

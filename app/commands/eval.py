@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if args.executor not in (None, "local") or args.workers > 1:
         workers = EvalWorkers(str(resolve_checkpoint(args.checkpoint)), open_scenes, (args.data,),
                               (("labels", args.labels), ("clouds", args.clouds)), args.executor, args.workers,
-                              args.ray_address, args.evaluator, args.device)
+                              args.ray_address, args.device)
     result = evaluate(pipeline.detector, dataset, split=split, request=request, max_pairs=args.max_pairs,
                       fine_grained=args.fine_grained, pipeline=pipeline, absent_prompts=args.absent_prompts,
                       workers=workers)

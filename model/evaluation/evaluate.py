@@ -18,11 +18,12 @@ dataset this is the closest signal the prompts carry.
 
 from __future__ import annotations
 
+import copy
 import re
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -46,6 +47,9 @@ from model.evaluation.grounding_eval import abstention_summary, absent_draws, pr
 from model.sampling.pipeline import Pipeline
 from model.sampling.plan import DetectRequest
 from model.io.splits import Split, split_ids
+
+if TYPE_CHECKING:
+    from model.executors import WorkerPool
 
 METRICS = ("cr", "emd", "cr_twin", "emd_twin", "cfr", "it_s", "target_rate", "confusion_rate", "success_rate", "seg_iou")
 COLLISION_KEYS = ("any", "background", "target", "other", "stem", "bar", "fingers")
@@ -231,6 +235,7 @@ def evaluate(
     pipeline: Pipeline | None = None,
     absent_prompts: int = 0,
     workers: EvalWorkers | None = None,
+    pool: WorkerPool | None = None,
 ) -> EvalResult:
     """Run the detection pipeline per pair (each pair seeded with ``request.seed``) and average raw and delivered metrics.
 
@@ -240,7 +245,8 @@ def evaluate(
     ``absent_prompts`` K: per evaluated scene, K prompts of other scenes that name none of its objects
     are grounded (grounding only: what a user is told, not grasps) to measure abstention. ``workers``: the pairs
     scored by worker processes or on Ray (:mod:`model.executors`), each loading the same checkpoint and dataset;
-    the results come back in pair order, so the metrics are those of one process.
+    the results come back in pair order, so the metrics are those of one process. ``pool``: workers already
+    started (:meth:`EvalWorkers.pool`), kept for several evaluations.
     """
     request = request or DetectRequest(prompt="-")
     pipeline = pipeline or Pipeline(detector)
@@ -250,7 +256,7 @@ def evaluate(
     bar = tqdm(total=len(pairs), desc="eval", unit="pair", file=sys.stderr, disable=(None if progress is None else not progress))
     plan = pipeline.plan(replace(request, prompt="x"))
     npg, form = plan.npg, plan.form
-    for values, raw_values, record in _scored(pipeline, dataset, pairs, request, workers):
+    for values, raw_values, record in _scored(pipeline, dataset, pairs, request, workers, pool):
         delivered.add(values)
         raw.add(raw_values)
         records.append(record)
@@ -285,8 +291,15 @@ class EvalWorkers:
     executor: str | None = None  # model.executors.choose: processes for several workers, else local
     count: int = 1
     address: str | None = None
-    evaluator: bool = True
     device: str | None = "cpu"
+
+    def pool(self) -> WorkerPool:
+        """Workers that load the checkpoint and dataset once and score the pairs of any number of evaluations
+        (``with workers.pool() as pool: evaluate(..., pool=pool)``; a whole ``tables`` job shares one)."""
+        from model.executors import WorkerPool, choose
+
+        return WorkerPool(_init_scorer, (self,), executor=choose(self.executor, self.count), workers=self.count,
+                          address=self.address)
 
 
 PAIRS_PER_TASK = 8  # pairs a worker scores per task (consecutive pairs share a scene's cloud and masks)
@@ -318,19 +331,20 @@ def score_pair(pipeline: Pipeline, dataset: Dataset, pair: EvalPair, request: De
 
 
 def _scored(pipeline: Pipeline, dataset: Dataset, pairs: list[EvalPair], request: DetectRequest,
-            workers: EvalWorkers | None):
-    """Each pair's :func:`score_pair`, in pair order: here, or by the workers."""
-    from model.executors import choose, run_ordered
-
-    executor = "local" if workers is None else choose(workers.executor, workers.count)
-    if executor == "local":
+            workers: EvalWorkers | None, pool: WorkerPool | None):
+    """Each pair's :func:`score_pair`, in pair order: here, by the workers of ``pool``, or by a pool of ``workers``."""
+    if pool is None and workers is not None:
+        with workers.pool() as own:
+            yield from _scored(pipeline, dataset, pairs, request, None, own)
+        return
+    if pool is None:  # no workers: here, with this pipeline
         cache: dict = {}
         for pair in pairs:
             yield score_pair(pipeline, dataset, pair, request, cache)
         return
-    tasks = [(pairs[i:i + PAIRS_PER_TASK], request) for i in range(0, len(pairs), PAIRS_PER_TASK)]
-    for part in run_ordered(tasks, _score_task, init=_init_scorer, init_args=(workers,), executor=executor,
-                            workers=workers.count, address=workers.address):
+    ranked = pipeline.detector.evaluator is not None  # the workers rank as this pipeline does
+    tasks = [(pairs[i:i + PAIRS_PER_TASK], request, ranked) for i in range(0, len(pairs), PAIRS_PER_TASK)]
+    for part in pool.map(tasks, _score_task):
         yield from part
 
 
@@ -338,19 +352,20 @@ _SCORER: dict = {}
 
 
 def _init_scorer(workers: EvalWorkers) -> None:
-    """A worker's pipeline and dataset, loaded once, as the command built them."""
+    """A worker's pipelines (ranking with the checkpoint's evaluator and without) and dataset, loaded once."""
     from model.sampling.default_checkpoint import resolve_checkpoint
 
     detector = Detector.from_checkpoint(resolve_checkpoint(workers.checkpoint), device=workers.device)
-    if not workers.evaluator:
-        detector.evaluator = None
+    plain = copy.copy(detector)
+    plain.evaluator = None
     dataset = workers.open_dataset(*workers.open_args, **dict(workers.open_kwargs))
-    _SCORER.update(pipeline=Pipeline(detector), dataset=dataset, cache={})
+    _SCORER.update(pipelines={True: Pipeline(detector), False: Pipeline(plain)}, dataset=dataset, cache={})
 
 
-def _score_task(task: tuple[list[EvalPair], DetectRequest]) -> list[tuple[dict, dict, dict]]:
-    pairs, request = task
-    return [score_pair(_SCORER["pipeline"], _SCORER["dataset"], pair, request, _SCORER["cache"]) for pair in pairs]
+def _score_task(task: tuple[list[EvalPair], DetectRequest, bool]) -> list[tuple[dict, dict, dict]]:
+    pairs, request, ranked = task
+    pipeline = _SCORER["pipelines"][ranked]
+    return [score_pair(pipeline, _SCORER["dataset"], pair, request, _SCORER["cache"]) for pair in pairs]
 
 
 def _absent_records(pipeline: Pipeline, dataset: Dataset, pairs: list[EvalPair], k: int, seed: int) -> list[dict[str, Any]]:

@@ -10,13 +10,17 @@ the seed-to-seed spread.
 
 from __future__ import annotations
 
+import contextlib
 import copy
-from dataclasses import dataclass, replace
+import sys
+from dataclasses import dataclass
 from typing import Callable
+
+from tqdm import tqdm
 
 from model.sampling.detector import Detector
 from model.defaults import DEFAULT_N, DEFAULT_OVERSAMPLE, DEFAULT_STEPS, DEFAULT_W
-from model.evaluation.evaluate import EvalWorkers, evaluate
+from model.evaluation.evaluate import EvalWorkers, eval_pairs, evaluate
 from model.io.ga6d_io import Dataset
 from model.sampling.guidance import FORMS, GuidanceForm, guidance_form
 from model.sampling.pipeline import Pipeline
@@ -101,26 +105,32 @@ def run_all(
     only: set[str] | None = None,
     on_result: Callable[[Run, dict], None] | None = None,
     workers: EvalWorkers | None = None,
+    progress: bool = False,
 ) -> list[tuple[Run, dict]]:
     """Evaluate each configuration; ``on_result`` sees each as it finishes (long runs print as they go).
 
-    ``workers``: each configuration's pairs scored by worker processes or on Ray (:func:`evaluate`); the tables are
-    those of one process."""
-    results = []
+    ``workers``: the pairs scored by worker processes or on Ray (:func:`evaluate`), one set of workers for the whole
+    job (the model loads once per worker); the tables are those of one process. ``progress``: one bar over every
+    configuration's pairs."""
+    chosen = [run for run in runs(form=detector.default_form) if not only or run.table in only]
+    total = sum(len(eval_pairs(dataset, split, fine_grained=run.fine_grained, max_pairs=max_pairs)[0]) for run in chosen)
     with_evaluator = Pipeline(detector)
     plain = Pipeline(copy.copy(detector))
     plain.detector.evaluator = None
-    for run in runs(form=detector.default_form):
-        if only and run.table not in only:
-            continue
-        res = evaluate(
-            detector, dataset, split=split, request=run.request(), max_pairs=max_pairs, fine_grained=run.fine_grained,
-            progress=False, pipeline=with_evaluator if run.evaluator else plain,
-            workers=None if workers is None else replace(workers, evaluator=run.evaluator),
-        ).to_dict()
-        results.append((run, res))
-        if on_result:
-            on_result(run, res)
+    results = []
+    with contextlib.ExitStack() as stack:
+        pool = None if workers is None else stack.enter_context(workers.pool())
+        bar = stack.enter_context(tqdm(total=total, desc="tables", unit="pair", file=sys.stderr, disable=not progress))
+        for k, run in enumerate(chosen):
+            bar.set_postfix_str(f"configuration {k + 1}/{len(chosen)}: {run.label}")
+            res = evaluate(
+                detector, dataset, split=split, request=run.request(), max_pairs=max_pairs, fine_grained=run.fine_grained,
+                progress=False, pipeline=with_evaluator if run.evaluator else plain, pool=pool,
+                on_pair=lambda _record: bar.update(1),
+            ).to_dict()
+            results.append((run, res))
+            if on_result:
+                on_result(run, res)
     return results
 
 

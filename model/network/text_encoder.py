@@ -25,9 +25,11 @@ import numpy as np
 import torch
 
 from model.errors import InputError, LGrasp6DError
+from model.threads import fixed_threads
 
 CLIP_WEIGHTS_ENV = "LGRASP6D_CLIP_WEIGHTS"
 CACHE_ENV = "LGRASP6D_CACHE_DIR"
+CACHE_FORMAT = "v2"  # v2: each prompt encoded alone on one thread, so every process caches the same row
 CLIP_ARCH = "ViT-B-32"
 CLIP_PRETRAINED = "laion2b_s34b_b79k"
 
@@ -83,7 +85,7 @@ class MiniLMEncoder(TextEncoder):
     name = "minilm"
     dim = 384
 
-    def __init__(self, device: str | torch.device | None = None, batch_size: int = 64) -> None:
+    def __init__(self, device: str | torch.device | None = None) -> None:
         os.environ["HF_HUB_OFFLINE"] = "1"
         os.environ["TRANSFORMERS_OFFLINE"] = "1"
         try:
@@ -101,14 +103,15 @@ class MiniLMEncoder(TextEncoder):
         with _quiet_hf():
             self._model = SentenceTransformer(str(path), device=device, local_files_only=True)
         self._model.eval()
-        self.batch_size = batch_size
 
     @torch.no_grad()
     def _encode(self, prompts: list[str]) -> torch.Tensor:
-        out = self._model.encode(
-            prompts, batch_size=self.batch_size, convert_to_tensor=True, show_progress_bar=False, normalize_embeddings=True
-        )
-        return out
+        # One prompt at a time on one thread: a batch's padding and a thread count change a row in its last bits,
+        # and a prompt must give the same row in every process (workers lifting or evaluating, the viewer, the API)
+        with fixed_threads(1):
+            rows = [self._model.encode([p], batch_size=1, convert_to_tensor=True, show_progress_bar=False,
+                                       normalize_embeddings=True)[0] for p in prompts]
+        return torch.stack(rows)
 
 
 class CLIPEncoder(TextEncoder):
@@ -157,7 +160,7 @@ class CachedTextEncoder(TextEncoder):
     def __init__(self, encoder: TextEncoder, cache_dir: str | Path) -> None:
         self.encoder = encoder
         self.name, self.dim = encoder.name, encoder.dim
-        self.path = Path(cache_dir) / f"{encoder.name}.sqlite"
+        self.path = Path(cache_dir) / f"{encoder.name}-{CACHE_FORMAT}.sqlite"
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with self._connect() as db:
             db.execute("CREATE TABLE IF NOT EXISTS emb (prompt TEXT PRIMARY KEY, dim INTEGER, vec BLOB)")

@@ -87,3 +87,89 @@ def test_review_then_export_gives_exactly_the_accepted_grasps(lifted, tmp_path, 
     assert main(["export", "--store", str(store_path), "--data", str(lifted), "--out", str(with_auto), "--include", "auto_ok"]) == 0
     n_auto = sum(1 for g in store.grasps() if g.status in ("auto_ok", "accepted"))
     assert sum(len(Dataset(with_auto).load_grasps(s, i).widths) for s in Dataset(with_auto).scene_ids() for i in Dataset(with_auto).files(s).grasps) == n_auto
+
+
+def _lifted_bytes(root) -> dict:
+    """Every file the lift wrote (the review store aside), and every grasp row the store holds (the machine's verdict,
+    not a reviewer's decision: other tests decide grasps of the shared lift)."""
+    files = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file() and "review" not in p.name}
+    store = ReviewStore(root / "review.sqlite")
+    rows = [(g.scene, g.obj, g.idx, g.auto, g.reason, g.doubt, g.reasons, g.parts, g.pose.tobytes(), g.width)
+            for g in store.grasps()]
+    store.close()
+    return {"files": files, "rows": rows}
+
+
+def _first_difference(a: list, b: list) -> str:
+    fields = ("scene", "obj", "idx", "auto", "reason", "doubt", "reasons", "parts", "pose", "width")
+    for x, y in zip(a, b):
+        if x != y:
+            return f"{x[:3]}: " + ", ".join(f"{f} {u!r} != {v!r}" for f, u, v in zip(fields, x, y) if u != v)
+    return "same rows"
+
+
+def test_one_process_writes_the_bytes_two_workers_write(synth_root, lifted, tmp_path):
+    """The model's opinion included: each worker loads the model once; the files and the store equal one process's."""
+    one = tmp_path / "one"
+    assert main(["lift", "--src", str(synth_root), "--out", str(one), "--executor", "local"]) == 0
+    a, b = _lifted_bytes(one), _lifted_bytes(lifted)
+    assert a["files"].keys() == b["files"].keys() and a["files"] == b["files"]
+    assert len(a["rows"]) == len(b["rows"]) > 0
+    assert a["rows"] == b["rows"], _first_difference(a["rows"], b["rows"])
+
+
+def test_a_checkpoint_that_cannot_load_stops_the_workers_clearly(synth_root, tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    rc = main(["lift", "--src", str(synth_root), "--out", str(tmp_path / "o"), "--workers", "2", "--checkpoint", str(bad)])
+    assert rc == 2 and "bad.pt" in capsys.readouterr().err
+
+
+def _kill_a_running_actor(stop, killed: list) -> None:
+    """Watch this machine's Ray actors; SIGKILL the first one seen running a task (a lost worker mid-job)."""
+    import os
+    import signal
+    import time
+    from pathlib import Path
+
+    while not stop.is_set() and not killed:
+        for proc in Path("/proc").iterdir():
+            try:
+                title = (proc / "cmdline").read_bytes().split(b"\0")[0]
+            except OSError:
+                continue
+            if title.startswith(b"ray::_Actor.run"):
+                os.kill(int(proc.name), signal.SIGKILL)
+                killed.append(int(proc.name))
+                return
+        time.sleep(0.05)
+
+
+def test_lifting_on_ray_with_a_worker_killed_mid_job_writes_what_one_process_writes(synth_root, lifted, tmp_path):
+    """A local Ray cluster the test starts: one actor is killed while it lifts; its task goes to a fresh actor, and
+    the files and the store are those of one process (nothing lost, nothing written twice)."""
+    import threading
+
+    ray = pytest.importorskip("ray", reason='Ray is optional: pip install -e ".[ray,test]" to run the Ray tests')
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 2**20)
+    stop, killed = threading.Event(), []
+    killer = threading.Thread(target=_kill_a_running_actor, args=(stop, killed), daemon=True)
+    killer.start()
+    try:
+        out = tmp_path / "ray"
+        report = lift_dataset(synth_root, out, progress=False, executor="ray", workers=2,
+                              opinion=_shipped_opinion())
+    finally:
+        stop.set()
+        killer.join()
+        ray.shutdown()
+    assert killed, "a worker was killed mid-job"
+    assert sorted(report.lifted) == sorted(Dataset(lifted).scene_ids()) and not report.failed
+    assert _lifted_bytes(out) == _lifted_bytes(lifted)
+
+
+def _shipped_opinion():
+    from annotate.doubt.model_opinion import OpinionSource
+    from model.sampling.default_checkpoint import resolve_checkpoint
+
+    return OpinionSource(str(resolve_checkpoint(None)), None)

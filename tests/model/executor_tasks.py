@@ -23,3 +23,18 @@ def square_or_die_once(task: tuple[int, str]) -> tuple[int, int]:
         Path(marker).write_text(str(os.getpid()))
         os._exit(1)
     return x, x * x + _STATE["offset"]
+
+
+def count_init() -> None:
+    _STATE["inits"] = _STATE.get("inits", 0) + 1
+
+
+def who(x: int) -> tuple[int, int, int]:
+    """Task ``x``: ``(x, this worker's pid, how many times its init ran)``."""
+    return x, os.getpid(), _STATE["inits"]
+
+
+def fail_init() -> None:
+    from model.errors import LGrasp6DError
+
+    raise LGrasp6DError("no such checkpoint: /nowhere.pt")

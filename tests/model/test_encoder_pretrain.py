@@ -32,8 +32,9 @@ def test_a_subset_of_centroids_gets_the_features_of_the_full_set():
 
 @pytest.fixture(autouse=True)
 def own_text_cache(text_cache, tmp_path, monkeypatch):
-    """Prompt embeddings from this test alone: a one-prompt encoding that another test put in the shared cache differs
-    from the batched one by ~1e-7, enough to move the learned IoU from 0.305 to 0.203 (issue 36)."""
+    """Prompt embeddings from this test's own cache. Before prompts were embedded one at a time (issue 35), a row
+    another test had cached differed from this test's batched one by ~1e-7, enough to move the learned IoU from
+    0.305 to 0.203 (issue 36); the rows are now the same either way, and the test keeps its cache to itself."""
     from model.network.text_encoder import CACHE_ENV
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "text-cache"))

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from model.errors import InputError
-from model.executors import choose, run_ordered
+from model.errors import InputError, LGrasp6DError
+from model.executors import WorkerPool, choose, run_ordered
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the task functions' module, for the worker processes
 import executor_tasks  # noqa: E402
@@ -28,6 +28,23 @@ def test_the_executor_a_command_runs_and_bad_choices():
         choose("dask", 2)
     with pytest.raises(InputError, match="--workers"):
         list(run_ordered([1], executor_tasks.square, workers=0))
+
+
+def test_a_pool_keeps_its_workers_for_several_lists_of_tasks():
+    with WorkerPool(executor_tasks.count_init, executor="processes", workers=2) as pool:
+        first = list(pool.map(list(range(6)), executor_tasks.who))
+        second = list(pool.map(list(range(6, 13)), executor_tasks.who))
+    assert [x for x, *_ in first + second] == list(range(13)), "in task order, list after list"
+    pids = {pid for _, pid, _ in first + second}
+    assert len(pids) <= 2 and all(inits == 1 for *_, inits in first + second), "each worker made its state once"
+    with pytest.raises(RuntimeError, match="outside"):
+        pool.map([1], executor_tasks.who)
+
+
+@pytest.mark.parametrize("executor", ["local", "processes"])
+def test_a_worker_that_cannot_load_reports_the_users_error(executor):
+    with pytest.raises(LGrasp6DError, match="no such checkpoint"):
+        list(run_ordered([1, 2, 3], executor_tasks.square, init=executor_tasks.fail_init, executor=executor, workers=2))
 
 
 @pytest.fixture(scope="module")

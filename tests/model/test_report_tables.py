@@ -45,12 +45,17 @@ def test_cli_writes_markdown_and_json(tmp_path, capsys):
     assert "without NPG" in capsys.readouterr().out
 
 
-def test_tables_on_workers_equal_one_process(tmp_path, capsys):
+def test_tables_on_workers_equal_one_process(tmp_path, capsys, monkeypatch):
     import json
 
     ckpt = save_checkpoint(tmp_path / "c.pt", LGrasp6DNet(384).state_dict(),
                            {"dim": 384, "T": 200, "schedule": "paper", "width": "normalized"}, "minilm")
     base = ["tables", "--checkpoint", str(ckpt), "--data", str(SCENES), "--max-pairs", "2", "--only", "main"]
+    from model.evaluation.evaluate import EvalWorkers
+
+    pools = []
+    opened = EvalWorkers.pool
+    monkeypatch.setattr(EvalWorkers, "pool", lambda self: pools.append(self) or opened(self))
     runs = {}
     for name, extra in (("local", []), ("processes", ["--workers", "2"])):
         out = tmp_path / f"{name}.md"
@@ -60,4 +65,5 @@ def test_tables_on_workers_equal_one_process(tmp_path, capsys):
                       for r in rows]
     capsys.readouterr()
     assert runs["processes"] == runs["local"] and len(runs["local"]) == 3
+    assert len(pools) == 1, "one set of workers (the model loaded once a worker) for the job's three configurations"
     assert main([*base, "--workers", "0"]) == 2

@@ -28,6 +28,22 @@ def test_minilm_is_384d_deterministic_and_semantic(minilm, monkeypatch):
     assert minilm.encode([]).shape == (0, 384)
 
 
+def test_a_prompt_gives_the_same_row_in_any_batch_and_at_any_thread_count(minilm):
+    """Workers on other machines, the viewer and the API must embed a prompt alike, bit for bit: a lift's doubts and an
+    evaluation's metrics are then the same for any number of workers."""
+    prompts = ["grasp the red apple on the left", "mug", "pick up the small blue plastic bottle near the plate please"]
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        batch = minilm.encode(prompts)
+        torch.set_num_threads(1)
+        alone = torch.cat([minilm.encode([p]) for p in prompts])
+    finally:
+        torch.set_num_threads(before)
+    assert torch.equal(batch, alone)
+    assert torch.get_num_threads() == before, "the caller's thread count is left as it was"
+
+
 def test_bad_prompts_are_input_errors(minilm):
     for bad in ([""], ["   "], [None], "a single string"):
         with pytest.raises(InputError):
@@ -67,7 +83,7 @@ def test_cache_encodes_each_prompt_once(tmp_path):
     second = again.encode(["a plate", "a cup", "the fork"])
     assert again.encoder.seen == ["the fork"]
     torch.testing.assert_close(second[:2], first[[1, 0]])
-    assert (tmp_path / "fake.sqlite").is_file()
+    assert (tmp_path / "fake-v2.sqlite").is_file()
     assert cached.name == "fake" and cached.dim == 4
 
 
