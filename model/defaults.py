@@ -36,3 +36,4 @@ MAX_SEED = 2**31 - 1
 GROUNDING_CONFIDENCE = 0.5
 TARGET_PROMPT = "Grasp the object"  # the prompt of a detection on a pointed-at object when the user typed none
 GROUNDING_ALTERNATIVES = 3  # runner-up proposals reported with each grounding
+SAMPLE_ON_BEST_GUESS = True  # nothing matches: sample on the best proposal anyway (the grasps flagged), not the model's own

@@ -35,6 +35,7 @@ from model.errors import InputError, LGrasp6DError
 from model.geometry.grasp import MAX_WIDTH
 from model.geometry.gripper import needed_widths, points_in_closing_volume
 from model.io import ga6d_io
+from model.io.json_record import read_entries
 from model.io.atomic import write_atomic
 
 KINDS = ("other_object", "off_object", "turned", "width_small", "width_large", "near_duplicate", "approach_flipped")
@@ -271,16 +272,6 @@ def write_truth(root: str | Path, rate: float, seed: int, planted: list[PlantedG
 
 def read_truth(root: str | Path) -> list[PlantedGrasp]:
     """The planted errors recorded under ``root`` (InputError when the file is missing or not ours)."""
-    path = Path(root) / TRUTH_FILE
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no planted-error record (make one with `lgrasp6d plant-noise`)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a readable planted-error record ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(doc.get("errors"), list):
-        raise InputError(f"{path}: not a {FORMAT} record")
-    try:
-        return [PlantedGrasp(str(e["scene"]), int(e["object"]), int(e["grasp"]), str(e["kind"])) for e in doc["errors"]]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"{path}: a malformed error entry ({exc})") from None
+    return read_entries(Path(root) / TRUTH_FILE, FORMAT, "errors",
+                        lambda e: PlantedGrasp(str(e["scene"]), int(e["object"]), int(e["grasp"]), str(e["kind"])),
+                        "planted-error record", "make one with `lgrasp6d plant-noise`")

@@ -32,6 +32,7 @@ from scipy import ndimage
 
 from annotate.lift.lift_convention import wrap_theta
 from model.io.atomic import write_atomic
+from model.io.json_record import read_entries
 from model.errors import InputError
 
 KINDS = ("other_object", "off_object", "angle", "width_small", "width_large", "near_duplicate")
@@ -197,16 +198,6 @@ def write_truth(root: str | os.PathLike, rate: float, seed: int, planted: list[P
 
 def read_truth(root: str | os.PathLike) -> list[PlantedError]:
     """The planted errors recorded under ``root`` (InputError when the file is missing or not ours)."""
-    path = Path(root) / TRUTH_FILE
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no label-noise record (make the set with `lgrasp6d synth --label-noise P`)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a readable label-noise record ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(doc.get("errors"), list):
-        raise InputError(f"{path}: not a {FORMAT} record")
-    try:
-        return [PlantedError(str(e["scene"]), int(e["object"]), int(e["row"]), str(e["kind"])) for e in doc["errors"]]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"{path}: a malformed error entry ({exc})") from None
+    return read_entries(Path(root) / TRUTH_FILE, FORMAT, "errors",
+                        lambda e: PlantedError(str(e["scene"]), int(e["object"]), int(e["row"]), str(e["kind"])),
+                        "label-noise record", "make the set with `lgrasp6d synth --label-noise P`")

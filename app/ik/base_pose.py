@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from model.io.atomic import write_atomic
+from model.io.json_record import read_json
 from model.errors import InputError
 
 _C = _S = np.sqrt(0.5)
@@ -46,12 +47,7 @@ def check_transform(T: object, what: str = "T_base_camera") -> np.ndarray:
 def load_base_pose(path: str | os.PathLike) -> np.ndarray:
     """``T_base_camera`` from a JSON file."""
     p = Path(path)
-    try:
-        data = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise InputError(f"base pose file {p} not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{p}: not readable JSON ({exc})") from None
+    data = read_json(p, "base pose file")
     if not isinstance(data, dict) or "T_base_camera" not in data:
         raise InputError(f'{p}: expected {{"T_base_camera": 4x4}}')
     return check_transform(data["T_base_camera"])

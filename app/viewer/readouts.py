@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from app.viewer.result import Result
+from model import defaults
 
 TOP_LISTED = 10
 METRIC_NAMES = {"success_rate": "success", "cr_twin": "CR (twin)", "cfr": "CFR", "target_rate": "target",
@@ -73,7 +74,9 @@ def grounding_line(r: Result) -> str:
     g = r.delivery.grounding
     line = g.readout(r.settings.prompt)
     if not g.found:
-        return f"**{line}**: the grey grasps are the model's own guesses; point at the object to grasp it"
+        on = ("the closest match" if defaults.SAMPLE_ON_BEST_GUESS and g.mask is not None
+              else "the model's own guesses")
+        return f"**{line}**: the grey grasps are on {on}; point at the object to grasp it"
     return f"**{line}**"
 
 

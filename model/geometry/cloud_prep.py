@@ -6,6 +6,7 @@ Pure functions. Units are metres in the camera frame of the Grasp-Anything-6D co
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,3 +134,9 @@ def depth_to_points(
             rgb /= float(np.iinfo(color.dtype).max)
     points = np.concatenate([np.stack([x, y, z], 1), rgb], 1)
     return (points, (v, u)) if return_pixels else points
+
+
+def cloud_digest(points: np.ndarray) -> str:
+    """A cloud's identity for the in-memory caches (scene encodings, grounding proposals): its points' bytes at the
+    model's float32 precision."""
+    return hashlib.blake2b(np.ascontiguousarray(points, dtype=np.float32).tobytes(), digest_size=16).hexdigest()

@@ -8,7 +8,6 @@ best proposal's probability is under :data:`model.defaults.GROUNDING_CONFIDENCE`
 
 from __future__ import annotations
 
-import hashlib
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -18,6 +17,7 @@ import numpy as np
 
 from model.defaults import GROUNDING_ALTERNATIVES, GROUNDING_CONFIDENCE
 from model.errors import InputError
+from model.geometry.cloud_prep import cloud_digest
 from model.grounding.colour_words import colour_pair_features
 from model.grounding.features import proposal_features, srgb_to_lab
 from model.grounding.matcher import GroundingModel, Match
@@ -68,13 +68,14 @@ class Grounder:
 
     def __init__(self, model: GroundingModel, threshold: float = GROUNDING_CONFIDENCE) -> None:
         self.model, self.threshold = model, float(threshold)
-        self._cache: OrderedDict[bytes, tuple[Proposals, np.ndarray, np.ndarray]] = OrderedDict()
+        self._cache: OrderedDict[str, tuple[Proposals, np.ndarray, np.ndarray]] = OrderedDict()
         self._lock = threading.Lock()  # the viewer's compute thread and the API's queue share one pipeline
 
-    def proposals(self, points: np.ndarray) -> tuple[Proposals, np.ndarray, np.ndarray]:
-        """The cloud's proposals, their features and the points' CIELAB colours (cached by the cloud's bytes)."""
+    def proposals(self, points: np.ndarray, digest: str | None = None) -> tuple[Proposals, np.ndarray, np.ndarray]:
+        """The cloud's proposals, their features and the points' CIELAB colours (cached by the cloud's
+        :func:`~model.geometry.cloud_prep.cloud_digest`; ``digest``: it, when the caller has it)."""
         pts = np.ascontiguousarray(points, dtype=np.float64)
-        key = hashlib.sha1(pts.tobytes()).digest()
+        key = digest or cloud_digest(pts)
         with self._lock:
             if key in self._cache:
                 self._cache.move_to_end(key)
@@ -87,16 +88,17 @@ class Grounder:
                 self._cache.popitem(last=False)
         return entry
 
-    def scores(self, points: np.ndarray, prompt: str, text: np.ndarray) -> tuple[Proposals, Match]:
+    def scores(self, points: np.ndarray, prompt: str, text: np.ndarray, digest: str | None = None
+               ) -> tuple[Proposals, Match]:
         """The cloud's proposals and the matcher's verdict on each for ``prompt`` (embedded as ``text`` ``(D,)``)."""
-        found, feats, lab = self.proposals(points)
+        found, feats, lab = self.proposals(points, digest)
         if not found.count:
             return found, Match(None, 0.0, np.zeros(0))
         return found, self.model.match(text, feats, colour_pair_features(prompt, lab, found.masks))
 
-    def ground(self, points: np.ndarray, prompt: str, text: np.ndarray) -> Grounding:
+    def ground(self, points: np.ndarray, prompt: str, text: np.ndarray, digest: str | None = None) -> Grounding:
         """The object of ``points`` ``(N, 6)`` that ``prompt`` (embedded as ``text`` ``(D,)``) names."""
-        found, match = self.scores(points, prompt, text)
+        found, match = self.scores(points, prompt, text, digest)
         if not found.count:
             return Grounding(False, 0.0, None, ())
         order = np.argsort(-match.probs, kind="stable")

@@ -40,7 +40,6 @@ start and every sampler draw, so the same seed gives the same grasps (on the sam
 from __future__ import annotations
 
 import functools
-import hashlib
 import os
 import threading
 import time
@@ -61,6 +60,7 @@ from model.sampling.plan import DetectionPlan, ModelTraits, plan_detection, prog
 from model.network.evaluator import GraspEvaluator
 from model.grounding.matcher import GroundingModel
 from model.sampling.carried import carried_parts
+from model.geometry.cloud_prep import cloud_digest
 from model.geometry.grasp import MAX_WIDTH, REPRESENTATIONS, TRANSLATION_SCALE, centred_to_poses, denormalize_width, normalize_width, poses_to_vectors, vectors_to_poses
 from model.network.network import LGrasp6DNet, SceneContext, anchor_mode
 from model.network.pointnet2 import SA1
@@ -120,10 +120,6 @@ class EncodedScene:
     generator_state: torch.Tensor
     origin: np.ndarray  # the points' mean, the centred representation's origin
     encode_s: float
-
-
-def _digest(points: np.ndarray) -> str:
-    return hashlib.blake2b(np.ascontiguousarray(points, dtype=np.float32).tobytes(), digest_size=16).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -330,7 +326,7 @@ class Detector:
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         origin = pts[:, :3].astype(np.float64).mean(0)
-        return EncodedScene((_digest(pts), int(seed)), context, generator.get_state(), origin, time.perf_counter() - start)
+        return EncodedScene((cloud_digest(pts), int(seed)), context, generator.get_state(), origin, time.perf_counter() - start)
 
     def segment(self, points: np.ndarray, prompt: str, *, seed: int = 0, scene: EncodedScene | None = None) -> np.ndarray:
         """Probability ``(N,)`` that each point belongs to the object ``prompt`` names (a segmenting checkpoint only).
@@ -341,7 +337,7 @@ class Detector:
             raise InputError("this checkpoint has no segmentation head")
         prompt = prompt_text(prompt)
         pts = _check_points(points)
-        if scene is None or scene.key != (_digest(pts), int(seed)):
+        if scene is None or scene.key != (cloud_digest(pts), int(seed)):
             scene = self.encode_scene(pts, seed)
         with torch.inference_mode():
             text = self.encode_text([prompt])[0].to(self.device).view(1, 1, -1)
@@ -383,7 +379,7 @@ class Detector:
         every = progress_interval(every)
         start = time.perf_counter()
         pts = _check_points(points)
-        if scene is None or scene.key != (_digest(pts), int(seed)):
+        if scene is None or scene.key != (cloud_digest(pts), int(seed)):
             scene = self.encode_scene(pts, seed)  # a stale or foreign encoding is never used
         encoded = time.perf_counter()
         out = self.run(plan, scene, callback=callback, every=every, cancel=cancel)

@@ -41,15 +41,17 @@ from typing import Any
 
 import numpy as np
 
+from model import defaults
 from model.defaults import TARGET_PROMPT
 from model.errors import InputError
 from model.grounding.ground import Grounder, Grounding
-from model.sampling.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points, _digest
+from model.sampling.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points
 from model.sampling.guidance import GuidanceForm
 from model.sampling.plan import DetectionPlan, DetectRequest, progress_interval
 from model.sampling.candidates import Candidates, sample_rounds
 from model.sampling.target import centroid_target
 from model.threads import use_threads
+from model.geometry.cloud_prep import cloud_digest
 from model.geometry.grasp import MAX_WIDTH, poses_to_vectors, twin_distance_matrix
 from model.geometry.gripper import grasp_checks
 
@@ -177,10 +179,11 @@ class SceneCache:
         self._items: OrderedDict[tuple[str, int], EncodedScene] = OrderedDict()
         self._lock = threading.Lock()
 
-    def get(self, detector: Detector, points: np.ndarray, seed: int) -> EncodedScene:
-        """The encoding of ``points`` for ``seed``: kept, or made now and kept."""
+    def get(self, detector: Detector, points: np.ndarray, seed: int, digest: str | None = None) -> EncodedScene:
+        """The encoding of ``points`` for ``seed``: kept, or made now and kept (``digest``: the points' cloud_digest,
+        when the caller has it)."""
         pts = _check_points(points)
-        key = (_digest(pts), int(seed))
+        key = (digest or cloud_digest(pts), int(seed))
         with self._lock:
             hit = self._items.get(key)
             if hit is not None:
@@ -322,14 +325,15 @@ class Pipeline:
         every = progress_interval(every)
         pts = _check_points(points)
         threads = use_threads()
-        scene = self.scenes.get(self.detector, pts, plan.seed)
+        digest = cloud_digest(pts)  # one digest keys the encoding and the grounding proposals
+        scene = self.scenes.get(self.detector, pts, plan.seed, digest)
         t_enc = time.perf_counter()
-        grounding = target if target is not None else (self.ground(pts, plan.prompt) if request.ground else None)
+        grounding = target if target is not None else (self.ground(pts, plan.prompt, digest) if request.ground else None)
         if target is not None:  # the prompt's words would pull the grasps to what they name: the model is told only "the object"
             plan = replace(plan, prompt=TARGET_PROMPT)
         if grounding is not None and grounding.mask is not None and len(grounding.mask) != len(pts):
             raise InputError(f"the target mask has {len(grounding.mask)} entries, the cloud {len(pts)} points")
-        chosen = grounding.mask if grounding is not None and grounding.found else None
+        chosen = None if grounding is None or not (grounding.found or defaults.SAMPLE_ON_BEST_GUESS) else grounding.mask
         centroids = None if chosen is None or not self.detector.net.segment else centroid_target(pts, chosen, scene)
         t_ground = time.perf_counter()
         xyz = pts[:, :3].astype(np.float64)
@@ -402,12 +406,12 @@ class Pipeline:
             use_threads()
             self.scenes.get(self.detector, pts, seed)
 
-    def ground(self, points: np.ndarray, prompt: str) -> Grounding | None:
+    def ground(self, points: np.ndarray, prompt: str, digest: str | None = None) -> Grounding | None:
         """The object ``prompt`` names among ``points``' proposals, by the checkpoint's matcher (None: it carries none)."""
         if self.grounder is None:
             return None
         text = self.detector.encode_text([prompt])[0].float().cpu().numpy()
-        return self.grounder.ground(points, prompt, text)
+        return self.grounder.ground(points, prompt, text, digest)
 
 
 

@@ -50,6 +50,24 @@ def test_a_pointed_object_gets_the_grasps_whatever_the_prompt_names(shipped, dem
     assert pointed.grasps()[0]["passed"]
 
 
+def test_when_nothing_matches_the_grasps_land_on_the_best_guess_and_say_so(shipped, demo, monkeypatch):
+    """The matcher prefers *none* (confidence 0.2) for a vague prompt, its best proposal the book: the grasps go to the
+    book, not to wherever the model's own segmentation points, and the delivery still says nothing was found."""
+    from model import defaults
+
+    points, _, masks = demo
+    guess = Grounding(False, 0.2, masks[5], ((0.1, 40),))
+    monkeypatch.setattr(shipped, "ground", lambda pts, prompt, digest=None: guess)
+    request = DetectRequest("grasp the thing", seed=3, **FAST)
+    out = shipped.run(points, request)
+    assert not out.grounding.found and out.grounding.confidence == 0.2
+    on_guess = target_rate(points[:, :3], masks[5], out.poses, out.widths)
+    monkeypatch.setattr(defaults, "SAMPLE_ON_BEST_GUESS", False)
+    own = shipped.run(points, request)
+    on_own = target_rate(points[:, :3], masks[5], own.poses, own.widths)
+    assert on_guess >= 0.8 and on_own <= 0.3, (on_guess, on_own)
+
+
 def test_a_small_object_without_a_centroid_of_its_own_still_gets_one(shipped, demo):
     points, _, masks = demo
     scene = shipped.scenes.get(shipped.detector, points, 0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 import viser.transforms as vtf
@@ -22,3 +24,22 @@ def _project_by_hand(points_world: np.ndarray, wxyz, position, fov: float, aspec
 def project_by_hand():
     """The hand pinhole projection the browser tests check selections and clicks against."""
     return _project_by_hand
+
+
+def _send_until_seen(devtools, action, seen: list, what: str, tries: int = 3) -> None:
+    """Do a browser ``action`` (a drag, a click) until ``seen`` fills: the client registers a callback a moment after
+    the viewer asks for it, and an action sent before that is lost."""
+    for _ in range(tries):
+        time.sleep(1.0)
+        action()
+        try:
+            devtools.wait_until(lambda: seen, 10, what)
+            return
+        except TimeoutError:
+            continue
+
+
+@pytest.fixture
+def send_until_seen():
+    """:func:`_send_until_seen`, for the browser tests of the Label and Target panels."""
+    return _send_until_seen

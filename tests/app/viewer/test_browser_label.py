@@ -44,7 +44,8 @@ def _drag(devtools, start, end, steps: int = 8) -> None:
     devtools.call("Input.dispatchMouseEvent", type="mouseReleased", x=end[0], y=end[1], button="left", buttons=0, clickCount=1)
 
 
-def test_a_box_dragged_in_chromium_is_named_saved_and_loads_back(samples_root, tmp_path, chromium, project_by_hand):
+def test_a_box_dragged_in_chromium_is_named_saved_and_loads_back(samples_root, tmp_path, chromium, project_by_hand,
+                                                               send_until_seen):
     cloud = sorted((samples_root / "pc").glob("*.npy"))[0]
     root = tmp_path / "ds"
     (root / "pc").mkdir(parents=True)
@@ -72,14 +73,8 @@ def test_a_box_dragged_in_chromium_is_named_saved_and_loads_back(samples_root, t
         panel.select_rect = recording
         devtools.wait_until(lambda: devtools.evaluate(CLICK_LABELLED % "Select box") is True, 60, "the Select box checkbox")
         devtools.wait_until(lambda: panel.select_box.value is True, 30, "the tick to reach the viewer")
-        for _ in range(3):  # the client must have the rect-select switch before a drag draws a box
-            time.sleep(1.0)
-            _drag(devtools, *DRAG)
-            try:
-                devtools.wait_until(lambda: seen, 10, "the dragged box to reach the viewer")
-                break
-            except TimeoutError:
-                continue
+        # the client must have the rect-select switch before a drag draws a box
+        send_until_seen(devtools, lambda: _drag(devtools, *DRAG), seen, "the dragged box to reach the viewer")
         assert seen, "no rect select arrived"
         lo, hi, wxyz, position, fov, aspect = seen[0]
         canvas = devtools.evaluate("(() => { const r = document.querySelector('canvas').getBoundingClientRect(); "

@@ -6,7 +6,6 @@ Same rules as ``test_browser.py``: driven over the Chrome DevTools Protocol, ski
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,7 @@ def _click(devtools, x, y) -> None:
     devtools.call("Input.dispatchMouseEvent", type="mouseReleased", x=x, y=y, button="left", buttons=0, clickCount=1)
 
 
-def test_a_click_in_chromium_targets_the_point_under_the_cursor(chromium, project_by_hand):
+def test_a_click_in_chromium_targets_the_point_under_the_cursor(chromium, project_by_hand, send_until_seen):
     viewer = Viewer(open_source(REPO / "scenes"), None, port=0)
     try:
         devtools = chromium()
@@ -44,14 +43,8 @@ def test_a_click_in_chromium_targets_the_point_under_the_cursor(chromium, projec
 
         panel.click = recording
         panel.mode.value = "click"
-        for _ in range(3):  # the client must have the click callback before a click is sent
-            time.sleep(1.0)
-            _click(devtools, *CLICK)
-            try:
-                devtools.wait_until(lambda: seen, 10, "the click to reach the viewer")
-                break
-            except TimeoutError:
-                continue
+        # the client must have the click callback before a click is sent
+        send_until_seen(devtools, lambda: _click(devtools, *CLICK), seen, "the click to reach the viewer")
         assert seen, "no scene click arrived"
         devtools.wait_until(lambda: tab.session.pointed is not None, 30, "the clicked object to become the target")
         target = tab.session.pointed
