@@ -37,3 +37,6 @@ GROUNDING_CONFIDENCE = 0.5
 TARGET_PROMPT = "Grasp the object"  # the prompt of a detection on a pointed-at object when the user typed none
 GROUNDING_ALTERNATIVES = 3  # runner-up proposals reported with each grounding
 SAMPLE_ON_BEST_GUESS = True  # nothing matches: sample on the best proposal anyway (the grasps flagged), not the model's own
+# of a detection on a grounded object (found or the best guess), the share of candidates drawn with the neutral
+# TARGET_PROMPT (the anchor alone: on real clouds the words pull grasps off the object), the rest with the user's words
+GROUNDED_NEUTRAL_SHARE = 0.5

@@ -34,6 +34,25 @@ def sample_rounds(plan: DetectionPlan) -> list[tuple[int, int]]:
     return [(0, n), (n, plan.samples)]
 
 
+def prompt_pieces(rounds: list[tuple[int, int]], plan: DetectionPlan, neutral: DetectionPlan | None,
+                  share: float) -> list[list[tuple[DetectionPlan, tuple[int, int]]]]:
+    """Each round's rows as (plan, rows) pieces: the rows from ``(1 - share) * plan.samples`` on are drawn with
+    ``neutral`` (the neutral prompt on a grounded object), the ones before with ``plan`` (the user's words).
+
+    Without ``neutral`` (no grounded object, a pointed one, or a sampler that cannot draw rows) every round is one
+    piece of ``plan``."""
+    if neutral is None or share <= 0 or plan.sampler != "ddim":
+        return [[(plan, r)] for r in rounds]
+    split = min(max(int(round(plan.samples * (1.0 - share))), 0), plan.samples)
+    out = []
+    for a, b in rounds:
+        pieces = [(plan, (a, min(b, split)))] if a < split else []
+        if b > split:
+            pieces.append((neutral, (max(a, split), b)))
+        out.append(pieces)
+    return out
+
+
 class Candidates:
     """The candidates of one detection drawn so far, with their checks and the evaluator's probabilities kept."""
 

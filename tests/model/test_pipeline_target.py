@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -93,3 +94,39 @@ def test_passing_grasps_on_the_target_come_before_passing_ones_elsewhere():
     on = np.array([False, True, True, False])
     assert deliver_order(passed, score, 4, on).tolist() == [2, 1, 0, 3]
     assert deliver_order(passed, score, 4).tolist() == [0, 2, 1, 3]
+
+
+def _drawn_prompts(pipeline: Pipeline, monkeypatch) -> list:
+    """Record each sampling call's prompt and rows."""
+    calls = []
+    real = pipeline.detector.run
+
+    def recording(plan, scene, **kw):
+        calls.append((plan.prompt, kw.get("rows")))
+        return real(plan, scene, **kw)
+    monkeypatch.setattr(pipeline.detector, "run", recording)
+    return calls
+
+
+def test_a_grounded_object_gets_half_its_candidates_from_the_words_and_half_from_the_anchor_alone(shipped, demo,
+                                                                                                  monkeypatch):
+    """On real clouds the words pull grasps off the object the matcher chose; the anchor alone does not. So half the
+    candidates are drawn with the neutral prompt and the delivery chooses among all (the raw rows stay the words')."""
+    from model.defaults import TARGET_PROMPT
+
+    points, prompts, masks = demo
+    request = DetectRequest(prompts[0], seed=3, **FAST)  # 16 grasps, 32 candidates
+    monkeypatch.setattr(shipped, "ground", lambda pts, prompt, digest=None: Grounding(True, 0.9, masks[0], ()))
+    calls = _drawn_prompts(shipped, monkeypatch)
+    plain = shipped.run(points, request)
+    assert calls == [(prompts[0], (0, 16)), (TARGET_PROMPT, (16, 32))]
+    calls.clear()
+    early = []
+    shown = shipped.run(points, request, on_first=early.append)  # the viewer's rounds: the first is the words'
+    assert calls == [(prompts[0], (0, 16)), (TARGET_PROMPT, (16, 32))] and len(early) == 1
+    np.testing.assert_allclose(shown.poses, plain.poses, rtol=1e-4, atol=1e-5)
+    assert target_rate(points[:, :3], masks[0], plain.poses, plain.widths) >= 0.8
+    calls.clear()
+    shipped.run(points, request, target=Grounding.pointed(masks[0]))  # pointed: the neutral prompt only
+    shipped.run(points, replace(request, ground=False))  # nothing grounded: the words only
+    assert calls == [(TARGET_PROMPT, None), (prompts[0], None)]
