@@ -156,12 +156,23 @@ def tables_pool_per_configuration() -> None:
     report_tables.evaluate = own_pool
 
 
+def unmatched_prompts_sample_the_models_own_guess() -> None:
+    """A prompt the matcher does not find is sampled where the segmentation head points, not on the best proposal."""
+    _patch("model.defaults", "SAMPLE_ON_BEST_GUESS", False)
+
+
+def grounded_objects_drawn_by_the_words_alone() -> None:
+    """A grounded object's candidates are all drawn with the prompt's words (none by the anchor alone)."""
+    _patch("model.defaults", "GROUNDED_NEUTRAL_SHARE", 0.0)
+
+
 BREAKAGES = {f.__name__: f for f in (review_queue_divides_by_zero, accept_rest_never, grasp_success_never,
                                       simulated_review_never_accepts, ga6d_io_without_errstate, select_in_rect_flips_v,
                                       label_panel_imports_annotate_panel, target_rate_negative, fingers_never_hit,
                                       threads_ignore_load, queue_head_drops_unscored, import_forgets_export_decisions,
                                       first_round_never_shown, prompts_encoded_in_batches,
-                                      tables_pool_per_configuration)}
+                                      tables_pool_per_configuration, unmatched_prompts_sample_the_models_own_guess,
+                                      grounded_objects_drawn_by_the_words_alone)}
 
 
 def pytest_configure(config) -> None:

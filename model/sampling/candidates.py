@@ -34,23 +34,12 @@ def sample_rounds(plan: DetectionPlan) -> list[tuple[int, int]]:
     return [(0, n), (n, plan.samples)]
 
 
-def prompt_pieces(rounds: list[tuple[int, int]], plan: DetectionPlan, neutral: DetectionPlan | None,
-                  share: float) -> list[list[tuple[DetectionPlan, tuple[int, int]]]]:
-    """Each round's rows as (plan, rows) pieces: the rows from ``(1 - share) * plan.samples`` on are drawn with
-    ``neutral`` (the neutral prompt on a grounded object), the ones before with ``plan`` (the user's words).
-
-    Without ``neutral`` (no grounded object, a pointed one, or a sampler that cannot draw rows) every round is one
-    piece of ``plan``."""
-    if neutral is None or share <= 0 or plan.sampler != "ddim":
-        return [[(plan, r)] for r in rounds]
-    split = min(max(int(round(plan.samples * (1.0 - share))), 0), plan.samples)
-    out = []
-    for a, b in rounds:
-        pieces = [(plan, (a, min(b, split)))] if a < split else []
-        if b > split:
-            pieces.append((neutral, (max(a, split), b)))
-        out.append(pieces)
-    return out
+def neutral_rows(plan: DetectionPlan, share: float) -> int | None:
+    """The row of ``plan.samples`` from which a grounded object's candidates are drawn with the neutral prompt
+    (``share`` of them, the last rows: the raw samples, the first ``n``, stay the words'); None for none."""
+    if share <= 0:
+        return None
+    return min(max(int(round(plan.samples * (1.0 - share))), 0), plan.samples)
 
 
 class Candidates:

@@ -396,8 +396,12 @@ class Detector:
         cancel: threading.Event | None = None,
         target: torch.Tensor | None = None,
         rows: tuple[int, int] | None = None,
+        second: tuple[int, str] | None = None,
     ) -> Detection:
         """Draw ``plan.samples`` grasps for the encoded ``scene`` as ``plan`` says (resolved: nothing is re-checked).
+
+        ``second`` ``(s, prompt)``: grasps ``s..`` are guided by ``prompt`` instead, in the same passes
+        (:func:`~model.sampling.diffusion.sample`).
 
         ``rows`` ``(a, b)``: only grasps ``a..b-1`` of them, the same as in a draw of all (DDIM only; see
         :func:`~model.sampling.diffusion.sample`), so the pipeline can deliver a first round early.
@@ -414,6 +418,7 @@ class Detector:
             raise Cancelled("detection cancelled")
         start = time.perf_counter()
         embeddings = self.encode_text([plan.prompt, *plan.negatives])
+        other = None if second is None else (second[0], self.encode_text([second[1]])[0].to(self.device))
         generator = torch.Generator(device="cpu")
         generator.set_state(scene.generator_state)
         context, origin = scene.context, scene.origin
@@ -435,7 +440,7 @@ class Detector:
             g = sample(self.net, self.schedule, context, text, plan.samples, sampler=plan.sampler, times=plan.times,
                        form=plan.form, npg=plan.npg, negative_mode=plan.negative_mode, user_negatives=users,
                        eps_clip=self.eps_clip, generator=generator, callback=step_callback, every=every, cancel=cancel,
-                       target=target, rows=rows)
+                       target=target, rows=rows, second=other)
             poses, widths, vectors = self._to_grasps(g, origin)
         end = time.perf_counter()
         return Detection(poses, widths, vectors, encoded - start, end - encoded, end - start, negative)

@@ -229,23 +229,58 @@ class GuidedEps:
             row = 1 if self.k and form.needs_null else 0
             self.segment[0, row] = torch.where(target.to(self.segment.device), TARGET_LOGIT, -2 * TARGET_LOGIT)
 
-    def __call__(self, g: torch.Tensor, t: int) -> torch.Tensor:
+    def inputs(self, g: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """The network's batch for grasps ``g`` ``(n, 7)``: every branch's copy of them, its text and segmentation."""
         n = g.shape[0]
         branches = self.texts.shape[0]
         text = self.texts.unsqueeze(1).expand(branches, n, -1).reshape(1, branches * n, -1)
         g_all = g.repeat(branches, 1).unsqueeze(0)
         segment = None if self.segment is None else self.segment.repeat_interleave(n, 1)  # (1, branches * n, m)
-        if self.k and self.form.edits_attention:
-            eps = self._where(g_all, t, text, n, segment)
-        else:
-            extra = {} if segment is None else {"segment": segment}  # duck-typed predictors take no segment
-            eps = self.net.predict_noise(g_all, t, text, self.context, **extra)[0]
-            if self.k:
-                parts = eps.split(n)
-                e0 = parts[0] if self.form.needs_null else None
-                et = parts[1 if self.form.needs_null else 0]
-                eps = combine(self.form, e0, et, torch.stack(parts[-self.k:]))
+        return g_all, text, segment
+
+    def finish(self, eps: torch.Tensor, n: int) -> torch.Tensor:
+        """The branches' noise ``(branches * n, 7)`` combined by the guidance form, clipped."""
+        if self.k:
+            parts = eps.split(n)
+            e0 = parts[0] if self.form.needs_null else None
+            et = parts[1 if self.form.needs_null else 0]
+            eps = combine(self.form, e0, et, torch.stack(parts[-self.k:]))
         return eps.clamp(-self.eps_clip, self.eps_clip) if self.eps_clip is not None else eps
+
+    @property
+    def one_pass(self) -> bool:
+        """Whether the guided noise is one network pass over the branches (not the attention-editing form)."""
+        return not (self.k and self.form.edits_attention)
+
+    def __call__(self, g: torch.Tensor, t: int) -> torch.Tensor:
+        n = g.shape[0]
+        g_all, text, segment = self.inputs(g)
+        if not self.one_pass:
+            eps = self._where(g_all, t, text, n, segment)
+            return eps.clamp(-self.eps_clip, self.eps_clip) if self.eps_clip is not None else eps
+        extra = {} if segment is None else {"segment": segment}  # duck-typed predictors take no segment
+        return self.finish(self.net.predict_noise(g_all, t, text, self.context, **extra)[0], n)
+
+
+class SplitEps:
+    """Two prompts' guided noise for one sample's rows: rows before ``split`` guided by ``first``, the rest by
+    ``second``, in one network pass when both are one pass (two otherwise)."""
+
+    def __init__(self, first: GuidedEps, second: GuidedEps, split: int) -> None:
+        self.first, self.second, self.split = first, second, split
+
+    def __call__(self, g: torch.Tensor, t: int) -> torch.Tensor:
+        a, b = g[:self.split], g[self.split:]
+        if not len(a) or not len(b):
+            return (self.first if len(a) else self.second)(g, t)
+        if not (self.first.one_pass and self.second.one_pass):
+            return torch.cat([self.first(a, t), self.second(b, t)])
+        (ga, ta, sa), (gb, tb, sb) = self.first.inputs(a), self.second.inputs(b)
+        extra = {} if sa is None or sb is None else {"segment": torch.cat([sa, sb], 1)}
+        eps = self.first.net.predict_noise(torch.cat([ga, gb], 1), t, torch.cat([ta, tb], 1), self.first.context,
+                                           **extra)[0]
+        ea, eb = eps.split([ga.shape[1], gb.shape[1]])
+        return torch.cat([self.first.finish(ea, len(a)), self.second.finish(eb, len(b))])
 
     def _where(self, g_all: torch.Tensor, t: int, text: torch.Tensor, n: int, segment: torch.Tensor | None) -> torch.Tensor:
         residual, pi = self.net.predict_parts(g_all, t, text, self.context)
@@ -279,8 +314,13 @@ def sample(
     cancel: threading.Event | None = None,
     target: torch.Tensor | None = None,
     rows: tuple[int, int] | None = None,
+    second: tuple[int, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Sample ``n`` grasp vectors ``(n, 7)`` for one scene (``context`` from ``net.encode_scene``).
+
+    ``second`` ``(s, text2)``: rows ``s..n-1`` are guided by the prompt ``text2`` instead (its own negative
+    branches, the same ``target``), in the same network passes as the rest: a grounded object's candidates drawn
+    half with the user's words, half with the neutral prompt, at the cost of one draw.
 
     ``rows`` ``(a, b)``: only draws ``a..b-1`` of the ``n``, from the same starting noise as all ``n`` would
     (a deterministic sampler, DDIM with ``eta = 0``, then gives those rows exactly as one batch of ``n`` does,
@@ -303,20 +343,23 @@ def sample(
         raise InputError(f"sample() takes one scene, the context holds {context.batch}")
     times = list(sampler_times(schedule.T, sampler, steps) if times is None else times)
     device = context.tokens.device
-    guided = GuidedEps(
-        net,
-        context,
-        branch_embeddings(net, context, text.to(device), npg=npg, negative_mode=negative_mode, user_negatives=user_negatives),
-        form if form is not None else GuidanceForm(),
-        eps_clip,
-        target,
-    )
+    form = form if form is not None else GuidanceForm()
+
+    def guide(prompt: torch.Tensor) -> GuidedEps:
+        return GuidedEps(net, context, branch_embeddings(net, context, prompt.to(device), npg=npg, negative_mode=negative_mode,
+                                                         user_negatives=user_negatives), form, eps_clip, target)
+
+    guided: GuidedEps | SplitEps = guide(text)
     g = gaussian((n, GRASP_DIM), generator, device)
+    start = 0
     if rows is not None:
         if sampler != "ddim" or eta > 0:
             raise InputError("rows of a sample need a deterministic sampler (DDIM, eta = 0): later steps draw noise")
         g = g[rows[0]:rows[1]]
-        n = g.shape[0]
+        n, start = g.shape[0], rows[0]
+    if second is not None:
+        split = min(max(second[0] - start, 0), n)  # the split among the rows drawn here
+        guided = SplitEps(guided, guide(second[1]), split) if split < n else guided
     for i, t in enumerate(times):
         if cancel is not None and cancel.is_set():
             raise Cancelled("sampling cancelled")

@@ -48,7 +48,7 @@ from model.grounding.ground import Grounder, Grounding
 from model.sampling.detector import Detection, Detector, EncodedScene, ProgressCallback, _check_points
 from model.sampling.guidance import GuidanceForm
 from model.sampling.plan import DetectionPlan, DetectRequest, progress_interval
-from model.sampling.candidates import Candidates, prompt_pieces, sample_rounds
+from model.sampling.candidates import Candidates, neutral_rows, sample_rounds
 from model.sampling.target import centroid_target
 from model.threads import use_threads
 from model.geometry.cloud_prep import cloud_digest
@@ -342,16 +342,14 @@ class Pipeline:
         before = {"encode": t_enc - start, "ground": t_ground - t_enc}
         first_s = None
         rounds = sample_rounds(plan) if on_first is not None else [(0, plan.samples)]
-        neutral = (replace(plan, prompt=TARGET_PROMPT)  # the matcher's object: half drawn by the anchor alone
-                   if centroids is not None and target is None and plan.prompt != TARGET_PROMPT else None)
-        pieces = prompt_pieces(rounds, plan, neutral, defaults.GROUNDED_NEUTRAL_SHARE)
-        whole = len(pieces) == 1 and len(pieces[0]) == 1  # one batch of every row: no row slicing
-        for i, round_pieces in enumerate(pieces):
-            for k, (drawn_plan, rows) in enumerate(round_pieces):
-                t0 = time.perf_counter()
-                part = self.detector.run(drawn_plan, scene, callback=callback if i == 0 and k == 0 else None, every=every,
-                                         cancel=cancel, target=centroids, rows=None if whole else rows)
-                drawn.add(part, time.perf_counter() - t0)
+        grounded = centroids is not None and target is None and plan.prompt != TARGET_PROMPT  # the matcher's object
+        split = neutral_rows(plan, defaults.GROUNDED_NEUTRAL_SHARE) if grounded else None
+        second = None if split is None else (split, TARGET_PROMPT)  # the later rows: the anchor alone
+        for i, rows in enumerate(rounds):
+            t0 = time.perf_counter()
+            part = self.detector.run(plan, scene, callback=callback if i == 0 else None, every=every, cancel=cancel,
+                                     target=centroids, rows=rows if len(rounds) > 1 else None, second=second)
+            drawn.add(part, time.perf_counter() - t0)
             if on_first is not None and i == 0 and len(rounds) > 1:
                 on_first(self._deliver(drawn, text, start, before, stage=f"first {len(drawn.widths)} of {plan.samples} candidates"))
                 first_s = time.perf_counter() - start

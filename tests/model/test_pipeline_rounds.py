@@ -44,6 +44,23 @@ def test_rows_of_a_ddim_sample_are_those_rows_of_the_whole_batch(detector, point
         sample(detector.net, Schedule.linear(200), scene.context, text, 24, rows=(0, 8), sampler="ddpm")
 
 
+def test_rows_guided_by_a_second_prompt_are_those_rows_of_its_own_draw(detector, points):
+    """One draw whose later rows follow another prompt gives each prompt's rows as its own draw does."""
+    scene = detector.encode_scene(points, 3)
+    words, neutral = detector.encode_text(["grasp the bowl", "Grasp the object"])
+    kw = dict(sampler="ddim", steps=5)
+    split = sample(detector.net, detector.schedule, scene.context, words, 24, second=(8, neutral),
+                   generator=torch.Generator().manual_seed(7), **kw)
+    head = sample(detector.net, detector.schedule, scene.context, words, 24, rows=(0, 8),
+                  generator=torch.Generator().manual_seed(7), **kw)
+    tail = sample(detector.net, detector.schedule, scene.context, neutral, 24, rows=(8, 24),
+                  generator=torch.Generator().manual_seed(7), **kw)
+    torch.testing.assert_close(split, torch.cat([head, tail]), rtol=1e-4, atol=1e-5)
+    later = sample(detector.net, detector.schedule, scene.context, words, 24, second=(8, neutral), rows=(4, 24),
+                   generator=torch.Generator().manual_seed(7), **kw)
+    torch.testing.assert_close(later, split[4:], rtol=1e-4, atol=1e-5), "rows of a split draw: the split stays at row 8"
+
+
 def test_the_first_round_arrives_checked_and_the_final_delivery_is_unchanged(detector, points):
     request = DetectRequest("grasp the bowl", n=16, oversample=4, steps=6, seed=2)
     plain = Pipeline(detector).run(points, request)

@@ -102,7 +102,7 @@ def _drawn_prompts(pipeline: Pipeline, monkeypatch) -> list:
     real = pipeline.detector.run
 
     def recording(plan, scene, **kw):
-        calls.append((plan.prompt, kw.get("rows")))
+        calls.append((plan.prompt, kw.get("rows"), kw.get("second")))
         return real(plan, scene, **kw)
     monkeypatch.setattr(pipeline.detector, "run", recording)
     return calls
@@ -119,14 +119,15 @@ def test_a_grounded_object_gets_half_its_candidates_from_the_words_and_half_from
     monkeypatch.setattr(shipped, "ground", lambda pts, prompt, digest=None: Grounding(True, 0.9, masks[0], ()))
     calls = _drawn_prompts(shipped, monkeypatch)
     plain = shipped.run(points, request)
-    assert calls == [(prompts[0], (0, 16)), (TARGET_PROMPT, (16, 32))]
+    assert calls == [(prompts[0], None, (16, TARGET_PROMPT))], "one draw: rows 16.. guided by the neutral prompt"
     calls.clear()
     early = []
     shown = shipped.run(points, request, on_first=early.append)  # the viewer's rounds: the first is the words'
-    assert calls == [(prompts[0], (0, 16)), (TARGET_PROMPT, (16, 32))] and len(early) == 1
+    assert calls == [(prompts[0], (0, 16), (16, TARGET_PROMPT)), (prompts[0], (16, 32), (16, TARGET_PROMPT))]
+    assert len(early) == 1
     np.testing.assert_allclose(shown.poses, plain.poses, rtol=1e-4, atol=1e-5)
     assert target_rate(points[:, :3], masks[0], plain.poses, plain.widths) >= 0.8
     calls.clear()
     shipped.run(points, request, target=Grounding.pointed(masks[0]))  # pointed: the neutral prompt only
     shipped.run(points, replace(request, ground=False))  # nothing grounded: the words only
-    assert calls == [(TARGET_PROMPT, None), (prompts[0], None)]
+    assert calls == [(TARGET_PROMPT, None, None), (prompts[0], None, None)]
