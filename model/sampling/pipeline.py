@@ -7,10 +7,12 @@ resolves it once into a :class:`~model.sampling.plan.DetectionPlan` (:mod:`model
 0. **ground** the prompt when the checkpoint carries a matcher (:mod:`model.grounding`): which of the
    cloud's object proposals it names, or none. A found object (or one the user pointed at, ``target``)
    restricts a segmenting model's anchor to its points, and its passing grasps are delivered first;
-   when none matches, the grasps are the model's own and ``Delivery.grounding.found`` says so. A
-   pointed object is sampled with the neutral prompt :data:`~model.defaults.TARGET_PROMPT`: the
-   prompt's words would pull the grasps towards what they name (0.40 of the grasps on a pointed
-   object that the prompt does not name, 0.98 with the neutral prompt, demo scene, seed 3);
+   when none matches, the best guess does the same (``SAMPLE_ON_BEST_GUESS``) and
+   ``Delivery.grounding.found`` says nothing matched. A pointed object is sampled with the neutral prompt
+   :data:`~model.defaults.TARGET_PROMPT`: the prompt's words would pull the grasps towards what they name
+   (0.40 of the grasps on a pointed object that the prompt does not name, 0.98 with the neutral prompt,
+   demo scene, seed 3); the matcher's object gets half its candidates from the neutral prompt and half
+   from the words, in one draw (``GROUNDED_NEUTRAL_SHARE``; docs/grounding.md);
 1. **sample** ``oversample * n`` raw grasps in one batch (the scene's encoding is kept per scene
    and seed, so a further prompt on a scene already shown skips the encoder);
 2. **check** each exactly: does the gripper marker hold a scene point (the CFR rule), how many
