@@ -262,6 +262,15 @@ class GuidedEps:
         return self.finish(self.net.predict_noise(g_all, t, text, self.context, **extra)[0], n)
 
 
+    def _where(self, g_all: torch.Tensor, t: int, text: torch.Tensor, n: int, segment: torch.Tensor | None) -> torch.Tensor:
+        residual, pi = self.net.predict_parts(g_all, t, text, self.context)
+        a = pi[0].split(n)  # (n, tokens) per branch: prompt dropped, prompt, negatives
+        pi_t = negated_attention(self.form, a[0], a[1], torch.stack(a[2:]))
+        g = g_all[:, :n]
+        prompt_segment = None if segment is None else segment[:, n:2 * n]
+        return self.net.anchor_noise(residual[:, n:2 * n], g, t, pi_t.unsqueeze(0), self.context, prompt_segment)[0]
+
+
 class SplitEps:
     """Two prompts' guided noise for one sample's rows: rows before ``split`` guided by ``first``, the rest by
     ``second``, in one network pass when both are one pass (two otherwise)."""
@@ -281,14 +290,6 @@ class SplitEps:
                                            **extra)[0]
         ea, eb = eps.split([ga.shape[1], gb.shape[1]])
         return torch.cat([self.first.finish(ea, len(a)), self.second.finish(eb, len(b))])
-
-    def _where(self, g_all: torch.Tensor, t: int, text: torch.Tensor, n: int, segment: torch.Tensor | None) -> torch.Tensor:
-        residual, pi = self.net.predict_parts(g_all, t, text, self.context)
-        a = pi[0].split(n)  # (n, tokens) per branch: prompt dropped, prompt, negatives
-        pi_t = negated_attention(self.form, a[0], a[1], torch.stack(a[2:]))
-        g = g_all[:, :n]
-        prompt_segment = None if segment is None else segment[:, n:2 * n]
-        return self.net.anchor_noise(residual[:, n:2 * n], g, t, pi_t.unsqueeze(0), self.context, prompt_segment)[0]
 
 
 @torch.no_grad()

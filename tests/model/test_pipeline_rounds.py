@@ -44,11 +44,19 @@ def test_rows_of_a_ddim_sample_are_those_rows_of_the_whole_batch(detector, point
         sample(detector.net, Schedule.linear(200), scene.context, text, 24, rows=(0, 8), sampler="ddpm")
 
 
-def test_rows_guided_by_a_second_prompt_are_those_rows_of_its_own_draw(detector, points):
+@pytest.mark.parametrize("form_name", ["cfg", "where"])  # one network pass for both prompts; two for the attention edit
+def test_rows_guided_by_a_second_prompt_are_those_rows_of_its_own_draw(detector, points, form_name):
     """One draw whose later rows follow another prompt gives each prompt's rows as its own draw does."""
+    from model.sampling.default_checkpoint import DEFAULT_CHECKPOINT
+    from model.sampling.guidance import guidance_form
+
+    if form_name == "where":  # the attention edit needs an anchored network: the shipped one
+        if not Path(DEFAULT_CHECKPOINT).is_file():
+            pytest.skip(f"the shipped checkpoint {DEFAULT_CHECKPOINT} is not here")
+        detector = Detector.from_checkpoint(DEFAULT_CHECKPOINT)
     scene = detector.encode_scene(points, 3)
     words, neutral = detector.encode_text(["grasp the bowl", "Grasp the object"])
-    kw = dict(sampler="ddim", steps=5)
+    kw = dict(sampler="ddim", steps=5, form=guidance_form(form_name))
     split = sample(detector.net, detector.schedule, scene.context, words, 24, second=(8, neutral),
                    generator=torch.Generator().manual_seed(7), **kw)
     head = sample(detector.net, detector.schedule, scene.context, words, 24, rows=(0, 8),
