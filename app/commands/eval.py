@@ -10,6 +10,7 @@ from pathlib import Path
 from dataclasses import replace
 
 from app.clouds.source_dataset import SourceDataset, open_scenes
+from app.commands.executor_options import add_executor_arguments, uses_workers
 from app.commands.sample import add_sampler_arguments, pipeline_from_args, request_from_args
 from model.errors import LGrasp6DError
 from model.evaluation.evaluate import SMALL_OBJECT_POINTS, EvalWorkers, evaluate
@@ -55,11 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="only scenes with a same-category distractor (two prompts ending in the same noun)",
     )
-    parser.add_argument("--workers", type=int, default=1, help="workers scoring the pairs (default 1: here)")
-    parser.add_argument("--executor", choices=("local", "processes", "ray"),
-                        help="where the workers run (default: processes for --workers > 1); the metrics are those of "
-                             'one process either way; ray needs pip install "lgrasp6d[ray]"')
-    parser.add_argument("--ray-address", help="with --executor ray: a running cluster (auto or HOST:PORT; default: a local one)")
+    add_executor_arguments(parser, "workers scoring the pairs", "the metrics are those of one process either way")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,9 +73,7 @@ def run(args: argparse.Namespace) -> int:
     pipeline = pipeline_from_args(args)
     pipeline.plan(replace(request, prompt="x"))  # bad settings fail before the first pair, not after a progress bar
     workers = None
-    if args.workers < 1:
-        raise LGrasp6DError(f"--workers must be at least 1, got {args.workers}")
-    if args.executor not in (None, "local") or args.workers > 1:
+    if uses_workers(args):
         workers = EvalWorkers(str(resolve_checkpoint(args.checkpoint)), open_scenes, (args.data,),
                               (("labels", args.labels), ("clouds", args.clouds)), args.executor, args.workers,
                               args.ray_address, args.device)

@@ -6,9 +6,9 @@ import argparse
 import sys
 
 from annotate.lift_job import lift_dataset, parse_shard
+from app.commands.executor_options import add_executor_arguments
 from annotate.doubt.model_opinion import OpinionSource
 from model.errors import LGrasp6DError
-from model.executors import EXECUTORS
 from model.sampling.default_checkpoint import resolve_checkpoint
 
 
@@ -17,11 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--depth", help="depth maps, {scene}.npy in metres or {scene}.png 16-bit millimetres (default SRC/depth)")
     parser.add_argument("--out", required=True, help="Grasp-Anything-6D folder to write (resumable: finished scenes are skipped)")
     parser.add_argument("--store", help="review store (default OUT/review.sqlite)")
-    parser.add_argument("--workers", type=int, default=1, help="workers lifting and scoring the scenes, each loading the "
-                        "model once (default 1: here)")
-    parser.add_argument("--executor", choices=EXECUTORS, help="where the workers run (default: processes for --workers > 1); "
-                        'the files and the store are those of one process either way; ray needs pip install "lgrasp6d[ray]"')
-    parser.add_argument("--ray-address", help="with --executor ray: a running cluster (auto or HOST:PORT; default: a local one)")
+    add_executor_arguments(parser, "workers lifting and scoring the scenes, each loading the model once",
+                           "the files and the store are those of one process either way")
     parser.add_argument("--checkpoint", help="detector whose evaluator and samples join each grasp's doubt score "
                         "(default: the shipped checkpoint, when there is one)")
     parser.add_argument("--no-model-doubt", action="store_true",

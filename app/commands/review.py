@@ -13,6 +13,7 @@ import getpass
 import json
 
 from annotate.review.review_queue import review_queue, store_errors_left
+from app.commands.executor_options import add_executor_arguments, check_workers
 from annotate.review.review_store import ACCEPTED, REJECTED, ReviewError, ReviewStore
 
 
@@ -30,11 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init", metavar="DATASET",
                         help="import the grasp files of a Grasp-Anything-6D dataset into the store (created if missing), "
                              "each grasp with its doubt; a re-run resumes and keeps every decision")
-    parser.add_argument("--workers", type=int, default=1, help="with --init: workers computing doubts (default 1)")
-    parser.add_argument("--executor", choices=("local", "processes", "ray"),
-                        help="with --init: where the workers run (default: processes for --workers > 1, else here); "
-                             'ray needs pip install "lgrasp6d[ray]"')
-    parser.add_argument("--ray-address", help="with --executor ray: a running cluster (auto or HOST:PORT; default: a local one)")
+    add_executor_arguments(parser, "with --init: workers computing doubts", "the store is that of one process either way")
     parser.add_argument("--model-opinion", action="store_true",
                         help="with --init: also ask the detector (its evaluator's P(success), its own grasps nearby) and keep "
                              "those parts; fitted on planted errors they carried no weight, and they cost about 8x the "
@@ -81,8 +78,7 @@ def _init(args: argparse.Namespace) -> int:
     from annotate.review.review_store import default_store_path
     from model.io.ga6d_io import Dataset
 
-    if args.workers < 1:
-        raise ReviewError(f"--workers must be at least 1, got {args.workers}")
+    check_workers(args)
     path = args.store or default_store_path(args.init)
     store = ReviewStore(path, create=True)
     dataset = Dataset(args.init)

@@ -9,11 +9,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from app.commands.executor_options import add_executor_arguments, uses_workers
 from model.sampling.default_checkpoint import resolve_checkpoint
 from model.io.atomic import write_atomic
 from model.sampling.detector import Detector
 from model.io.ga6d_io import Dataset
-from model.errors import LGrasp6DError
 from model.evaluation.evaluate import EvalWorkers
 from model.evaluation.report_tables import TABLES, markdown, run_all
 
@@ -26,10 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", action="append", choices=tuple(TABLES), help="just these tables (repeatable)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     parser.add_argument("--out", help="write the Markdown tables here (and FILE.json beside it)")
-    parser.add_argument("--workers", type=int, default=1, help="workers scoring the pairs, one set for the whole job (default 1: here)")
-    parser.add_argument("--executor", choices=("local", "processes", "ray"),
-                        help='where the workers run (default: processes for --workers > 1); ray needs pip install "lgrasp6d[ray]"')
-    parser.add_argument("--ray-address", help="with --executor ray: a running cluster (auto or HOST:PORT; default: a local one)")
+    add_executor_arguments(parser, "workers scoring the pairs, one set for the whole job", "the tables are those of one process either way")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,10 +38,8 @@ def run(args: argparse.Namespace) -> int:
         tqdm.write(f"[{run.table}] {run.label}: delivered " + json.dumps({k: res.get(k) for k in keys})
                    + " raw " + json.dumps({k: res["raw"].get(k) for k in keys}) + f" pairs {res['pairs']}", file=sys.stderr)
 
-    if args.workers < 1:
-        raise LGrasp6DError(f"--workers must be at least 1, got {args.workers}")
     workers = None
-    if args.executor not in (None, "local") or args.workers > 1:
+    if uses_workers(args):
         workers = EvalWorkers(str(resolve_checkpoint(args.checkpoint)), Dataset, (args.data,), (), args.executor,
                               args.workers, args.ray_address, args.device)
     results = run_all(detector, dataset, args.split, args.max_pairs, set(args.only or []) or None, on_result=show,

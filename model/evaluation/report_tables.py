@@ -113,7 +113,9 @@ def run_all(
     job (the model loads once per worker); the tables are those of one process. ``progress``: one bar over every
     configuration's pairs."""
     chosen = [run for run in runs(form=detector.default_form) if not only or run.table in only]
-    total = sum(len(eval_pairs(dataset, split, fine_grained=run.fine_grained, max_pairs=max_pairs)[0]) for run in chosen)
+    pairs = {fine: len(eval_pairs(dataset, split, fine_grained=fine, max_pairs=max_pairs)[0])  # the bar's total, read once
+             for fine in {run.fine_grained for run in chosen}}
+    total = sum(pairs[run.fine_grained] for run in chosen)
     with_evaluator = Pipeline(detector)
     plain = Pipeline(copy.copy(detector))
     plain.detector.evaluator = None

@@ -405,11 +405,12 @@ class Pipeline:
         """Do ahead what depends only on the cloud (its grounding proposals and, for ``seed``, its encoding), so the
         first prompt on it pays only the prompt's own work."""
         pts = _check_points(points)
+        digest = cloud_digest(pts)
         if self.grounder is not None:
-            self.grounder.proposals(pts)
+            self.grounder.proposals(pts, digest)
         if seed is not None:
             use_threads()
-            self.scenes.get(self.detector, pts, seed)
+            self.scenes.get(self.detector, pts, seed, digest)
 
     def ground(self, points: np.ndarray, prompt: str, digest: str | None = None) -> Grounding | None:
         """The object ``prompt`` names among ``points``' proposals, by the checkpoint's matcher (None: it carries none)."""
